@@ -56,10 +56,10 @@ def encode_stretch(times_s, lengths, params=None, seed=0):
     if len(times_s) < 2:
         return np.zeros(0, dtype=np.int32), np.zeros(0)
     period_us = int(round(np.median(np.diff(times_s)) * 1e6))
-    encoder = _spindle.SpindleEncoder(lengths.shape[1], params or DEFAULT_PARAMS, period_us)
     state = random.getstate()
-    random.seed(seed)
+    random.seed(seed)  # before the encoder exists: its constructor draws its first intervals
     try:
+        encoder = _spindle.SpindleEncoder(lengths.shape[1], params or DEFAULT_PARAMS, period_us)
         sink = _Sink()
         q12 = np.round(lengths * 4096).astype(int).tolist()
         start_us = times_s[0] * 1e6
