@@ -10,33 +10,10 @@ import numpy as np  # noqa: E402
 
 from .encoders.hand import encode_trial  # noqa: E402
 from .encoders.spindle import encode_stretch  # noqa: E402
+from .encoders.trial import hand_streams, stretch_lengths  # noqa: E402
 from .layout import Layout  # noqa: E402
 
 FINGERTIP_COLOURS = ("tab:red", "tab:blue", "tab:green", "tab:orange", "tab:purple")
-
-
-def hand_streams(trial, layout):
-    """The trial's samples as the hand encoder's sources: "fingertip" and "cellN"."""
-    out = {}
-    if "fingertip" in trial.streams:
-        tip = trial.streams["fingertip"]
-        out["fingertip"] = (tip.t, tip.values)
-    skin = trial.streams.get("skin")
-    if skin is not None and skin.source is not None:
-        for cell in layout.skin_cell_ids:
-            rows = skin.source == cell
-            if rows.any():
-                out["cell%d" % cell] = (skin.t[rows], skin.values[rows])
-    return out
-
-
-def stretch_lengths(trial):
-    """Normalised lengths (n, 5) of the stretch stream, from the trial's calibration
-    (meta "stretch_calibration_mm": [rest, full]; 0-13 mm, the simulated hand's, if absent)."""
-    stretch = trial.streams["stretch"]
-    columns = [i for i, c in enumerate(stretch.channels) if c.endswith(".stretch")]
-    rest, full = trial.meta.get("stretch_calibration_mm", [0.0, 13.0])
-    return stretch.t, (stretch.values[:, columns] - rest) / (full - rest)
 
 
 def _fingertip_panel(ax, trial, layout):

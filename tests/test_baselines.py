@@ -73,8 +73,8 @@ def _trial(duration=1.0):
 
 
 @pytest.mark.parametrize(
-    "group, n", [("all", 78), ("fingertip", 12), ("skin-force", 21), ("skin-accel", 21),
-                 ("proprio", 10)],
+    "group, n", [("all", 64), ("fingertip", 12), ("skin-force", 21), ("skin-accel", 21),
+                 ("proprio", 10), ("skin-temp", 14)],
 )  # fmt: skip
 def test_group_shapes(group, n):
     trial = _trial()
@@ -86,14 +86,16 @@ def test_group_shapes(group, n):
     assert raw_channels(trial, group, duration_s=2.0).shape == (701, n)
 
 
-def test_all_is_the_groups_plus_temperature():
+def test_all_is_the_groups_without_temperature():
     trial = _trial()
     x = raw_channels(trial, "all")
-    parts = [raw_channels(trial, g) for g in ("fingertip", "skin-force", "skin-accel")]
-    np.testing.assert_array_equal(x[:, :54], np.concatenate(parts, axis=1))
-    np.testing.assert_array_equal(x[:, -10:], raw_channels(trial, "proprio"))
+    parts = [raw_channels(trial, g) for g in ("fingertip", "skin-force", "skin-accel", "proprio")]
+    np.testing.assert_array_equal(x, np.concatenate(parts, axis=1))
     names = channel_names(trial, "all")
-    assert names[54:68] == ["cell%d.temp%d" % (c, k) for c in CELLS for k in range(2)]
+    assert not any(".temp" in n for n in names)
+    assert channel_names(trial, "skin-temp") == [
+        "cell%d.temp%d" % (c, k) for c in CELLS for k in range(2)
+    ]
     assert not any(n.startswith("c") and n[1:].isdigit() for n in names)  # no counts
 
 

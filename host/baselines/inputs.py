@@ -16,8 +16,9 @@ Sensor groups (the names of the paper's ablation, Table II), columns in this ord
     skin-force   21  for each cell its 3 normal forces      (skin values columns 0..2)
     skin-accel   21  for each cell its 3 accelerations      (columns 3..5)
     proprio      10  the "stretch" stream's channels (5 sensors x angle, stretch)
-    all          78  fingertip, skin-force, skin-accel, skin temperatures (14: each cell's
-                     2, columns 6..7), proprio
+    skin-temp    14  for each cell its 2 temperatures           (columns 6..7)
+    all          64  fingertip, skin-force, skin-accel, proprio: the object and pose tasks
+                     leave the temperatures out, as the paper does
 
 Skin rows are split by their `source` (the cell id); cells are taken in the order of the
 stream's `sources`, or the sorted unique ids of `source` when it has none. A listed cell
@@ -51,13 +52,8 @@ SENSOR_GROUPS = {
     "skin-force": (("skin", "force"),),
     "skin-accel": (("skin", "acc"),),
     "proprio": (("stream", "stretch"),),
-    "all": (
-        ("stream", "fingertip"),
-        ("skin", "force"),
-        ("skin", "acc"),
-        ("skin", "temp"),
-        ("stream", "stretch"),
-    ),
+    "skin-temp": (("skin", "temp"),),
+    "all": (("stream", "fingertip"), ("skin", "force"), ("skin", "acc"), ("stream", "stretch")),
 }
 
 

@@ -1,0 +1,114 @@
+"""A recorded trial -> the spikes of every input neuron of the classifier, and their binning.
+
+The input neurons of the paper's network, in this order (INPUT_GROUPS names the groups of the
+ablation, Table II):
+
+    fingertip    24  SA + RA of each fingertip force channel          (host encoders)
+    skin-force   42  SA + RA of each skin cell's 3 force channels     (host encoders)
+    skin-accel   21  RA of each skin cell's 3 acceleration channels   (host encoders)
+    skin-temp    14  thermoreceptor of each cell's 2 temperatures     (host encoders)
+    proprio      10  Ia + II spindle afferents of the 5 stretch sensors (the firmware's encoder,
+                     run on the host: spindle.py)
+
+The object and pose tasks leave the temperatures out, as the paper does ("all" below: 97
+neurons); the material task uses them on its own (material.py). A trial without a stream
+gives no spikes for its neurons (a hand without skin still trains on its fingertips).
+
+Binning: the spikes of [k w, (k + 1) w) with w = bin_ms count in bin k (a count, not a 0/1:
+a neuron firing faster than 1 / w keeps its information); counts are clipped to 255 (uint8).
+"""
+
+import numpy as np
+
+from ..layout import ACCELERATION, FORCE, TEMPERATURE, Layout
+from .hand import encode_trial
+from .spindle import encode_stretch
+
+STRETCH_SENSORS = 5  # the hand's Bend Labs sensors; spindle neurons 2 i (Ia), 2 i + 1 (II)
+
+INPUT_GROUPS = ("fingertip", "skin-force", "skin-accel", "skin-temp", "proprio")
+SENSOR_SETS = {
+    "all": ("fingertip", "skin-force", "skin-accel", "proprio"),  # no temperature (paper)
+    "fingertip": ("fingertip",),
+    "skin-force": ("skin-force",),
+    "skin-accel": ("skin-accel",),
+    "proprio": ("proprio",),
+}
+
+
+def _host_group(layout, neuron):
+    channel = layout.channels[neuron.channel]
+    if channel.group == "fingertip":
+        return "fingertip"
+    return {FORCE: "skin-force", ACCELERATION: "skin-accel", TEMPERATURE: "skin-temp"}[
+        channel.quantity
+    ]
+
+
+def input_neurons(layout=None, stretch_sensors=STRETCH_SENSORS):
+    """(names, groups): the input neurons in encode order, with each one's INPUT_GROUPS name."""
+    layout = layout if layout is not None else Layout()
+    names = layout.neuron_names()
+    groups = [_host_group(layout, n) for n in layout.neurons]
+    for i in range(stretch_sensors):
+        names += ["stretch%d.Ia" % i, "stretch%d.II" % i]
+        groups += ["proprio", "proprio"]
+    return names, groups
+
+
+def select(groups, sensors):
+    """Indices of the neurons of a sensor set (SENSOR_SETS key) in a list of group names."""
+    try:
+        wanted = SENSOR_SETS[sensors]
+    except KeyError:
+        raise ValueError(
+            "unknown sensor set %r (one of %s)" % (sensors, ", ".join(SENSOR_SETS))
+        ) from None
+    return [k for k, g in enumerate(groups) if g in wanted]
+
+
+def hand_streams(trial, layout):
+    """The trial's samples as the hand encoder's sources: "fingertip" and "cellN"."""
+    out = {}
+    if "fingertip" in trial.streams:
+        tip = trial.streams["fingertip"]
+        out["fingertip"] = (tip.t, tip.values)
+    skin = trial.streams.get("skin")
+    if skin is not None and skin.source is not None:
+        for cell in layout.skin_cell_ids:
+            rows = skin.source == cell
+            if rows.any():
+                out["cell%d" % cell] = (skin.t[rows], skin.values[rows])
+    return out
+
+
+def stretch_lengths(trial):
+    """Normalised lengths (n, 5) of the stretch stream, from the trial's calibration
+    (meta "stretch_calibration_mm": [rest, full]; 0-13 mm, the simulated hand's, if absent)."""
+    stretch = trial.streams["stretch"]
+    columns = [i for i, c in enumerate(stretch.channels) if c.endswith(".stretch")]
+    rest, full = trial.meta.get("stretch_calibration_mm", [0.0, 13.0])
+    return stretch.t, (stretch.values[:, columns] - rest) / (full - rest)
+
+
+def trial_spikes(trial, layout=None, seed=0):
+    """(neuron, time_s) of every input neuron (input_neurons order) over the trial."""
+    layout = layout if layout is not None else Layout()
+    spikes = encode_trial(hand_streams(trial, layout), trial.duration_s, layout)
+    neuron, time_s = [spikes.neuron.astype(np.int64)], [spikes.time_s]
+    if "stretch" in trial.streams:
+        t, lengths = stretch_lengths(trial)
+        ids, times = encode_stretch(t, lengths, seed=seed)
+        neuron.append(layout.n_neurons + ids.astype(np.int64))
+        time_s.append(times)
+    return np.concatenate(neuron), np.concatenate(time_s)
+
+
+def bin_spikes(neuron, time_s, n_neurons, n_bins, bin_ms):
+    """(n_neurons, n_bins) uint8 spike counts per bin (module docstring); spikes past the last
+    bin are dropped."""
+    k = np.floor(np.asarray(time_s) * (1000.0 / bin_ms)).astype(np.int64)
+    keep = (k >= 0) & (k < n_bins)
+    index = np.asarray(neuron, dtype=np.int64)[keep] * n_bins + k[keep]
+    counts = np.bincount(index, minlength=n_neurons * n_bins)
+    return np.minimum(counts, 255).astype(np.uint8).reshape(n_neurons, n_bins)
