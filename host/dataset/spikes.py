@@ -1,0 +1,189 @@
+"""Pre-encoded spike tensors: trials as binned spike counts, what the spiking classifier trains
+on. `neurohand encode` writes one from a dataset folder; other event-based tactile datasets
+can be brought in by writing the same file.
+
+A spike-tensor file is a NumPy .npz archive (read with allow_pickle=False) holding
+
+    spikes          uint8 (samples, channels, bins): spike counts of each bin, zero after a
+                    sample's own length
+    lengths         int64 (samples,): each sample's number of valid bins
+    labels.<kind>   int64 (samples,): index into the meta's label_sets[kind], -1 if none
+    meta            uint8: UTF-8 JSON {"format": "neurohand-spike-tensor", "version": 1,
+                    "bin_ms": w, "channels": [name per channel], "groups": [group per
+                    channel], "label_sets": {kind: [names]}, and free metadata ("source", ...)}
+
+Groups name the sensor modality of each channel; this hand's are those of
+encoders/trial.py (fingertip, skin-force, skin-accel, skin-temp, proprio), which the
+--sensors choices of training select. Other groups are kept and are part of "all".
+"""
+
+import json
+import os
+import zipfile
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..encoders import trial as trial_encoding
+from .trial import DatasetError
+
+SPIKES_FORMAT = "neurohand-spike-tensor"
+SPIKES_VERSION = 1
+EXCLUDED_FROM_ALL = ("skin-temp",)  # the paper leaves temperature out of object recognition
+
+
+@dataclass
+class SpikeTensor:
+    spikes: np.ndarray
+    lengths: np.ndarray
+    bin_ms: float
+    channels: list
+    groups: list
+    label_sets: dict
+    labels: dict
+    meta: dict = field(default_factory=dict)
+
+    def __len__(self):
+        return self.spikes.shape[0]
+
+    def label_ids(self, kind):
+        if kind not in self.labels:
+            raise DatasetError(
+                "no %r labels (this data has %s)" % (kind, ", ".join(self.labels) or "none")
+            )
+        return self.labels[kind]
+
+    def channel_indices(self, sensors):
+        """Channels of a sensor set: "all" (every group but the temperatures) or one of
+        encoders.trial.SENSOR_SETS."""
+        if sensors == "all":
+            return [k for k, g in enumerate(self.groups) if g not in EXCLUDED_FROM_ALL]
+        indices = trial_encoding.select(self.groups, sensors)
+        if not indices:
+            raise DatasetError("no channels of sensor set %r in this data" % sensors)
+        return indices
+
+
+def save_spikes(path, tensor):
+    """Write atomically (a temporary file in the same folder, then a rename)."""
+    path = os.fspath(path)
+    meta = dict(tensor.meta)
+    meta.update(
+        format=SPIKES_FORMAT, version=SPIKES_VERSION, bin_ms=float(tensor.bin_ms),
+        channels=list(tensor.channels), groups=list(tensor.groups),
+        label_sets={k: list(v) for k, v in tensor.label_sets.items()},
+    )  # fmt: skip
+    arrays = {
+        "meta": np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8),
+        "spikes": np.ascontiguousarray(tensor.spikes, dtype=np.uint8),
+        "lengths": np.asarray(tensor.lengths, dtype=np.int64),
+    }
+    for kind, ids in tensor.labels.items():
+        arrays["labels." + kind] = np.asarray(ids, dtype=np.int64)
+    tmp = path + ".tmp"
+    with open(tmp, "wb") as f:
+        np.savez_compressed(f, **arrays)
+    os.replace(tmp, path)
+
+
+def _fail(path, message):
+    raise DatasetError("%s: %s" % (path, message))
+
+
+def load_spikes(path):
+    """Read a spike-tensor file; DatasetError naming the file for anything malformed."""
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            arrays = {name: npz[name] for name in npz.files}
+    except FileNotFoundError:
+        _fail(path, "no such file")
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as error:
+        _fail(path, "not a readable spike-tensor file (%s)" % error)
+    try:
+        meta = json.loads(bytes(arrays["meta"]).decode())
+    except (KeyError, ValueError, UnicodeDecodeError):
+        _fail(path, "no readable meta")
+    if meta.get("format") != SPIKES_FORMAT or meta.get("version") != SPIKES_VERSION:
+        _fail(path, "not a %s version %d file" % (SPIKES_FORMAT, SPIKES_VERSION))
+    spikes, lengths = arrays.get("spikes"), arrays.get("lengths")
+    if spikes is None or spikes.ndim != 3 or spikes.dtype != np.uint8:
+        _fail(path, "spikes must be a uint8 (samples, channels, bins) array")
+    n, c, bins = spikes.shape
+    if lengths is None or lengths.shape != (n,) or (lengths < 0).any() or (lengths > bins).any():
+        _fail(path, "lengths must be (samples,) within 0..bins")
+    channels, groups = meta.get("channels"), meta.get("groups")
+    if not isinstance(channels, list) or len(channels) != c or not isinstance(groups, list) \
+            or len(groups) != c:  # fmt: skip
+        _fail(path, "the meta must name the %d channels and their groups" % c)
+    label_sets = meta.get("label_sets") or {}
+    labels = {}
+    for kind, names in label_sets.items():
+        ids = arrays.get("labels." + kind)
+        if ids is None or ids.shape != (n,) or (ids < -1).any() or (ids >= len(names)).any():
+            _fail(path, "labels.%s must be (samples,) indices into its label set" % kind)
+        labels[kind] = ids.astype(np.int64)
+    if not float(meta.get("bin_ms", 0)) > 0:
+        _fail(path, "bin_ms must be > 0")
+    known = ("format", "version", "bin_ms", "channels", "groups", "label_sets")
+    free = {k: v for k, v in meta.items() if k not in known}
+    return SpikeTensor(spikes, lengths.astype(np.int64), float(meta["bin_ms"]), channels,
+                       groups, label_sets, labels, free)  # fmt: skip
+
+
+def _encode_one(args):
+    path, index, seed = args
+    from .manifest import open_dataset  # in the worker process
+
+    trial = open_dataset(path).load(index)
+    neuron, time_s = trial_encoding.trial_spikes(trial, seed=seed)
+    return neuron.astype(np.int32), time_s, trial.duration_s
+
+
+def encode_dataset(dataset, bin_ms=20.0, workers=None, seed=0, progress=None):
+    """Encode every trial of an opened dataset (manifest.Dataset) into a SpikeTensor with all
+    input neurons (encoders/trial.py); trial i's spindle draws use seed + i. workers: processes
+    (default: the CPUs); progress: a callable taking the number of trials done."""
+    names, groups = trial_encoding.input_neurons()
+    jobs = [(str(dataset.path), i, seed + i) for i in range(len(dataset))]
+    workers = workers or min(len(jobs), os.cpu_count() or 1) or 1
+    results = []
+    if workers == 1:
+        for job in jobs:
+            results.append(_encode_one(job))
+            if progress:
+                progress(1)
+    else:
+        with ProcessPoolExecutor(workers) as pool:
+            for result in pool.map(_encode_one, jobs, chunksize=8):
+                results.append(result)
+                if progress:
+                    progress(1)
+    lengths = np.array([int(np.ceil(d * 1000.0 / bin_ms - 1e-9)) for _, _, d in results])
+    n_bins = int(lengths.max()) if len(lengths) else 0
+    spikes = np.zeros((len(results), len(names), n_bins), dtype=np.uint8)
+    for k, (neuron, time_s, _) in enumerate(results):
+        spikes[k, :, : lengths[k]] = trial_encoding.bin_spikes(
+            neuron, time_s, len(names), int(lengths[k]), bin_ms
+        )
+    labels = {}
+    for kind, kind_names in dataset.label_sets.items():
+        labels[kind] = np.array(
+            [kind_names.index(e["labels"][kind]) if e["labels"].get(kind) else -1
+             for e in dataset.entries], dtype=np.int64,
+        )  # fmt: skip
+    meta = {"source": str(dataset.path), "seed": seed}
+    return SpikeTensor(spikes, lengths, float(bin_ms), names, groups,
+                       dict(dataset.label_sets), labels, meta)  # fmt: skip
+
+
+def describe(tensor):
+    """A short summary dict of a spike tensor."""
+    by_group = {}
+    for g in tensor.groups:
+        by_group[g] = by_group.get(g, 0) + 1
+    return {
+        "samples": len(tensor), "channels": len(tensor.channels), "bins": tensor.spikes.shape[2],
+        "bin_ms": tensor.bin_ms, "groups": by_group,
+        "label_sets": {k: len(v) for k, v in tensor.label_sets.items()},
+    }  # fmt: skip
