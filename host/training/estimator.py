@@ -1,0 +1,167 @@
+"""A trainable classifier with scikit-learn's fit / predict, for any of the three networks.
+
+Training (fit): Adam on mini-batches, the kind's loss (networks.py). A stratified part of the
+training samples (val_fraction) is held out for validation; after each epoch the validation
+accuracy decides: the best epoch's weights are kept (and written to `checkpoint`, if given),
+and training stops after `patience` epochs without improvement or at `epochs`. With
+val_fraction 0 every epoch counts as the best (no early stopping). The baselines'
+standardiser is fitted on the training part only.
+
+Inputs X are numpy float32: (samples, channels, bins) spike counts for the SNN, (samples,
+time, channels) raw values for the baselines (data.py prepares both). Everything is seeded:
+the split, the initial weights, the batch order.
+"""
+
+import copy
+import time
+
+import numpy as np
+import torch
+from sklearn.model_selection import train_test_split
+
+from ..baselines.inputs import Standardizer
+from . import networks
+
+DEFAULT_LEARNING_RATE = {"snn": 1e-3, "lstm": 1e-3, "transformer": 1e-3}
+DEFAULT_EPOCHS = 12
+DEFAULT_PATIENCE = 4
+
+
+class Classifier:
+    def __init__(self, model="snn", epochs=DEFAULT_EPOCHS, learning_rate=None, batch_size=32,
+                 val_fraction=0.15, patience=DEFAULT_PATIENCE, seed=0, settings=None, progress=None,
+                 checkpoint=None):  # fmt: skip
+        self.model = model
+        self.epochs = epochs
+        self.learning_rate = learning_rate
+        self.batch_size = batch_size
+        self.val_fraction = val_fraction
+        self.patience = patience
+        self.seed = seed
+        self.settings = settings
+        self.progress = progress
+        self.checkpoint = checkpoint
+
+    # -- fitting --------------------------------------------------------------------------
+
+    def _check_params(self):
+        networks.check_kind(self.model)
+        if self.epochs < 1 or self.batch_size < 1:
+            raise ValueError("epochs and batch_size must be >= 1")
+        if not 0 <= self.val_fraction < 1:
+            raise ValueError("val_fraction must be in [0, 1)")
+
+    def fit(self, X, y, n_classes=None):
+        self._check_params()
+        X = np.asarray(X, dtype=np.float32)
+        y = np.asarray(y, dtype=np.int64)
+        if X.ndim != 3 or len(X) != len(y):
+            raise ValueError("X must be (samples, ., .) with one label per sample")
+        self.n_classes_ = int(n_classes if n_classes is not None else y.max() + 1)
+        self.settings_ = networks.settings_for(self.model, self.settings)
+        rate = self.learning_rate or DEFAULT_LEARNING_RATE[self.model]
+        torch.manual_seed(self.seed)
+        X_train, X_val, y_train, y_val = self._split(X, y)
+        self.standardizer_ = None
+        if self.model != "snn":
+            self.standardizer_ = Standardizer().fit(X_train)
+        n_inputs = X.shape[1] if self.model == "snn" else X.shape[2]
+        self.n_inputs_ = int(n_inputs)
+        self.network_ = networks.build(self.model, n_inputs, self.n_classes_, self.settings_)
+        optimizer = torch.optim.Adam(self.network_.parameters(), lr=rate)
+        train_t = torch.from_numpy(self._prepare(X_train))
+        val_t = torch.from_numpy(self._prepare(X_val)) if len(X_val) else None
+        generator = np.random.default_rng(self.seed)
+        self.history_, best, stale = [], (-1.0, None), 0
+        for epoch in range(1, self.epochs + 1):
+            t0 = time.perf_counter()
+            train_loss, train_acc = self._epoch(train_t, y_train, optimizer, generator)
+            val_acc = self._accuracy(val_t, y_val) if val_t is not None else train_acc
+            record = {"epoch": epoch, "train_loss": train_loss, "train_accuracy": train_acc,
+                      "val_accuracy": val_acc, "seconds": time.perf_counter() - t0}  # fmt: skip
+            self.history_.append(record)
+            improved = val_acc > best[0] or val_t is None
+            if improved:
+                best, stale = (val_acc, copy.deepcopy(self.network_.state_dict())), 0
+                self.best_epoch_ = epoch
+                if self.checkpoint is not None:
+                    self.checkpoint(self)
+            else:
+                stale += 1
+            if self.progress is not None:
+                self.progress(record)
+            if val_t is not None and stale >= self.patience:
+                break
+        self.network_.load_state_dict(best[1])
+        self.network_.eval()
+        return self
+
+    def _split(self, X, y):
+        if self.val_fraction == 0:
+            return X, X[:0], y, y[:0]
+        counts = np.bincount(y)
+        present = counts[counts > 0]
+        n_val = int(np.ceil(self.val_fraction * len(y)))
+        # stratified where every class can be on both sides, else a plain random split
+        stratify = y if present.min() >= 2 and n_val >= len(present) else None
+        return train_test_split(X, y, test_size=self.val_fraction, random_state=self.seed,
+                                stratify=stratify)  # fmt: skip
+
+    def _prepare(self, X):
+        if self.standardizer_ is None:
+            return np.ascontiguousarray(X, dtype=np.float32)
+        return self.standardizer_.transform(X)
+
+    def _epoch(self, X, y, optimizer, generator):
+        self.network_.train()
+        order = generator.permutation(len(y))
+        total, correct = 0.0, 0
+        for start in range(0, len(order), self.batch_size):
+            idx = order[start : start + self.batch_size]
+            labels = torch.from_numpy(y[idx])
+            output = self.network_(X[idx])
+            batch_loss = networks.loss(self.model, output, labels)
+            optimizer.zero_grad()
+            batch_loss.backward()
+            optimizer.step()
+            total += float(batch_loss.detach())
+            pred = networks.scores(self.model, output.detach()).argmax(dim=-1)
+            correct += int((pred == labels).sum())
+        return total / len(y), correct / len(y)
+
+    def _accuracy(self, X, y):
+        return float((self._predict_tensor(X) == torch.from_numpy(y)).float().mean())
+
+    # -- using ----------------------------------------------------------------------------
+
+    @torch.no_grad()
+    def _outputs(self, X, batch_size=64):
+        was_training = self.network_.training
+        self.network_.eval()
+        try:
+            return torch.cat([self.network_(X[i : i + batch_size])
+                              for i in range(0, len(X), batch_size)])  # fmt: skip
+        finally:
+            self.network_.train(was_training)
+
+    def _predict_tensor(self, X):
+        return networks.scores(self.model, self._outputs(X)).argmax(dim=-1)
+
+    def _check_fitted(self):
+        if not hasattr(self, "network_"):
+            raise RuntimeError("Classifier is not fitted: call fit first")
+
+    def predict(self, X):
+        """Class index of each sample."""
+        self._check_fitted()
+        X = torch.from_numpy(self._prepare(np.asarray(X, dtype=np.float32)))
+        return self._predict_tensor(X).numpy()
+
+    def predict_proba(self, X):
+        """(samples, classes) confidences (networks.confidence)."""
+        self._check_fitted()
+        X = torch.from_numpy(self._prepare(np.asarray(X, dtype=np.float32)))
+        return networks.confidence(self.model, self._outputs(X)).numpy()
+
+    def score(self, X, y):
+        return float((self.predict(X) == np.asarray(y)).mean())

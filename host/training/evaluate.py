@@ -1,0 +1,151 @@
+"""The paper's evaluation protocol: stratified 70/30 splits, repeated, mean and standard
+deviation of the test accuracy, for Table I (models x tasks, all sensors) and Table II (the
+SNN on the object-pose task with one sensor modality at a time).
+
+Repeat r draws one stratified split per task (seed + r) that every model of that repeat
+shares, so the models are compared on the same test trials. Each run trains from scratch
+(estimator.Classifier, seed + r) with early stopping on a validation part of its training
+split, and is tested once on the test split. std is the population standard deviation over
+the repeats (numpy's default), as a fraction like the paper's.
+"""
+
+import time
+
+import numpy as np
+from sklearn.metrics import confusion_matrix
+from sklearn.model_selection import train_test_split
+
+from .estimator import DEFAULT_PATIENCE, Classifier
+
+# The paper's figures (Tables "Accuracy" and "Ablation Test Results"): (mean, std) fractions.
+PAPER_TABLE1 = {
+    "snn": {"object": (0.9950, 0.002), "object-pose": (0.9714, 0.009)},
+    "transformer": {"object": (0.9479, 0.012), "object-pose": (0.9218, 0.019)},
+    "lstm": {"object": (0.9278, 0.015), "object-pose": (0.8672, 0.090)},
+}
+PAPER_TABLE2 = {
+    "all": (0.9714, 0.009),
+    "fingertip": (0.8947, 0.008),
+    "skin-force": (0.8221, 0.008),
+    "proprio": (0.5830, 0.019),
+    "skin-accel": (0.4642, 0.019),
+}
+ABLATION_MODEL, ABLATION_TASK = "snn", "object-pose"
+
+
+def plan(models, tasks, ablation):
+    """The (model, task, sensors) runs of one repeat: Table I, then Table II's others."""
+    runs = [(m, t, "all") for m in models for t in tasks]
+    if ablation:
+        runs += [(ABLATION_MODEL, ABLATION_TASK, s) for s in PAPER_TABLE2
+                 if (ABLATION_MODEL, ABLATION_TASK, s) not in runs]  # fmt: skip
+    return runs
+
+
+def split(y, train_fraction, seed):
+    """Indices (train, test) of a stratified split."""
+    index = np.arange(len(y))
+    present = np.bincount(y)
+    present = present[present > 0]
+    n_test = len(y) - int(np.floor(train_fraction * len(y)))
+    if present.min() < 2 or n_test < len(present) or len(y) - n_test < len(present):
+        raise ValueError(
+            "a stratified %g/%g split needs at least 2 samples of every class and %d on each "
+            "side (%d samples, the rarest class has %d)"
+            % (train_fraction, 1 - train_fraction, len(present), len(y), present.min())
+        )
+    train, test = train_test_split(index, train_size=train_fraction, random_state=seed,
+                                   stratify=y)  # fmt: skip
+    return np.sort(train), np.sort(test)
+
+
+def run_one(source, model, task, sensors, train, test, seed, options, progress=None):
+    """Train one classifier on `train` and test it on `test`; a result dict."""
+    inputs = source.inputs(model, task, sensors, options.get("bin_ms"))
+    t0 = time.perf_counter()
+    classifier = Classifier(
+        model, epochs=options["epochs"], learning_rate=options.get("learning_rate"),
+        batch_size=options.get("batch_size", 32),
+        patience=options.get("patience", DEFAULT_PATIENCE), seed=seed, progress=progress,
+    )  # fmt: skip
+    classifier.fit(inputs.X[train], inputs.y[train], n_classes=len(inputs.classes))
+    predicted = classifier.predict(inputs.X[test])
+    seconds = time.perf_counter() - t0
+    truth = inputs.y[test]
+    return {
+        "model": model, "task": task, "sensors": sensors, "seed": seed,
+        "accuracy": float((predicted == truth).mean()),
+        "seconds": seconds, "epochs_run": len(classifier.history_),
+        "best_epoch": classifier.best_epoch_, "n_train": len(train), "n_test": len(test),
+        "n_inputs": classifier.n_inputs_, "input": inputs.spec,
+        "confusion": confusion_matrix(truth, predicted,
+                                      labels=np.arange(len(inputs.classes))).tolist(),
+        "classes": inputs.classes, "history": classifier.history_,
+    }  # fmt: skip
+
+
+def summarize(values):
+    values = np.asarray(values, dtype=np.float64)
+    return {"mean": float(values.mean()), "std": float(values.std()), "values": values.tolist()}
+
+
+def tables(runs):
+    """Table I and Table II (mean, std over repeats) from the run results, with the paper's."""
+
+    def pick(model, task, sensors):
+        return [r for r in runs if (r["model"], r["task"], r["sensors"]) == (model, task, sensors)]
+
+    table1, table2 = {}, {}
+    for model in PAPER_TABLE1:
+        for task in ("object", "object-pose"):
+            chosen = pick(model, task, "all")
+            if chosen:
+                entry = summarize([r["accuracy"] for r in chosen])
+                entry["seconds"] = summarize([r["seconds"] for r in chosen])
+                entry["paper"] = dict(zip(("mean", "std"), PAPER_TABLE1[model][task]))
+                table1.setdefault(model, {})[task] = entry
+    for sensors, paper in PAPER_TABLE2.items():
+        chosen = pick(ABLATION_MODEL, ABLATION_TASK, sensors)
+        if chosen:
+            entry = summarize([r["accuracy"] for r in chosen])
+            entry["seconds"] = summarize([r["seconds"] for r in chosen])
+            entry["paper"] = dict(zip(("mean", "std"), paper))
+            table2[sensors] = entry
+    return table1, table2
+
+
+def evaluate(source, models, tasks, ablation=False, repeats=5, train_fraction=0.7, seed=0,
+             options=None, on_run=None, on_epoch=None):  # fmt: skip
+    """Every run of plan() for each repeat; returns the results dict (JSON-ready).
+    on_run(index, total, result) after each run; on_epoch(record) after each epoch."""
+    options = dict(options or {})
+    t0 = time.perf_counter()
+    runs = plan(models, tasks, ablation)
+    labels = {task: source.labels(task)[0] for task in {t for _, t, _ in runs}}
+    results, total = [], repeats * len(runs)
+    for repeat in range(repeats):
+        splits = {task: split(y, train_fraction, seed + repeat) for task, y in labels.items()}
+        for model, task, sensors in runs:
+            train, test = splits[task]
+            result = run_one(source, model, task, sensors, train, test, seed + repeat,
+                             options, on_epoch)  # fmt: skip
+            result["repeat"] = repeat
+            results.append(result)
+            if on_run is not None:
+                on_run(len(results), total, result)
+    table1, table2 = tables(results)
+    return {
+        "settings": dict(
+            options,
+            repeats=repeats,
+            train_fraction=train_fraction,
+            seed=seed,
+            models=list(models),
+            tasks=list(tasks),
+            ablation=bool(ablation),
+        ),
+        "table1": table1,
+        "table2": table2,
+        "runs": results,
+        "wall_time_s": time.perf_counter() - t0,
+    }

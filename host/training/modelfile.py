@@ -1,0 +1,107 @@
+"""Model files: a trained classifier with everything needed to use it, loadable without
+unpickling code (torch.load(weights_only=True) accepts only tensors and plain containers).
+
+A model file (torch.save of one dict) holds
+
+    format, version    "neurohand-model", 1
+    model              "snn" | "lstm" | "transformer"
+    settings           the network's settings (training/networks.py), n_inputs, n_classes
+    state_dict         the trained weights
+    classes            class names, in output order
+    task               "object" | "object-pose"
+    inputs             how the inputs were made (data.py Inputs.spec: "spikes" with bin_ms,
+                       or "raw" with rate_hz) and the input channel names, in order
+    standardizer       {"mean": tensor, "scale": tensor} for the baselines, else absent
+    training           epochs run, the best epoch, the learning rate, the seed, the history
+"""
+
+import os
+
+import numpy as np
+import torch
+
+from ..baselines.inputs import Standardizer
+from . import networks
+from .estimator import Classifier
+
+MODEL_FORMAT = "neurohand-model"
+MODEL_VERSION = 1
+
+
+class ModelFileError(Exception):
+    """A model file that cannot be used; str() names the file."""
+
+
+def to_dict(classifier, classes, task, inputs_spec, channels):
+    """The model-file dict of a fitted estimator.Classifier."""
+    out = {
+        "format": MODEL_FORMAT,
+        "version": MODEL_VERSION,
+        "model": classifier.model,
+        "settings": classifier.settings_,
+        "n_inputs": classifier.n_inputs_,
+        "n_classes": classifier.n_classes_,
+        "state_dict": {k: v.detach().clone() for k, v in classifier.network_.state_dict().items()},
+        "classes": list(classes),
+        "task": task,
+        "inputs": dict(inputs_spec, channels=list(channels)),
+        "training": {
+            "epochs_run": len(classifier.history_),
+            "best_epoch": getattr(classifier, "best_epoch_", None),
+            "learning_rate": classifier.learning_rate,
+            "seed": classifier.seed,
+            "history": classifier.history_,
+        },
+    }
+    if classifier.standardizer_ is not None:
+        out["standardizer"] = {
+            "mean": torch.from_numpy(np.asarray(classifier.standardizer_.mean_)),
+            "scale": torch.from_numpy(np.asarray(classifier.standardizer_.scale_)),
+        }
+    return out
+
+
+def save(path, model_dict):
+    """Write atomically: a crash while saving leaves the previous file."""
+    path = os.fspath(path)
+    tmp = path + ".tmp"
+    torch.save(model_dict, tmp)
+    os.replace(tmp, path)
+
+
+def load(path):
+    """(model dict, estimator.Classifier ready to predict); ModelFileError when the file is
+    missing, not a model file, or of another version."""
+    try:
+        d = torch.load(path, map_location="cpu", weights_only=True)
+    except FileNotFoundError:
+        raise ModelFileError("%s: no such file" % path) from None
+    except Exception as error:  # torch raises many kinds for a file that is not its own
+        raise ModelFileError("%s: not a readable model file (%s)" % (path, error)) from None
+    if not isinstance(d, dict) or d.get("format") != MODEL_FORMAT:
+        raise ModelFileError("%s: not a %s file" % (path, MODEL_FORMAT))
+    if d.get("version") != MODEL_VERSION:
+        raise ModelFileError("%s: model format version %r (this neurohand reads %d)"
+                             % (path, d.get("version"), MODEL_VERSION))  # fmt: skip
+    try:
+        return d, _classifier(d)
+    except (KeyError, TypeError, ValueError, RuntimeError) as error:
+        raise ModelFileError("%s: inconsistent model file (%s)" % (path, error)) from None
+
+
+def _classifier(d):
+    c = Classifier(d["model"], settings=d["settings"])
+    c.settings_ = networks.settings_for(d["model"], d["settings"])
+    c.n_inputs_, c.n_classes_ = int(d["n_inputs"]), int(d["n_classes"])
+    c.network_ = networks.build(d["model"], c.n_inputs_, c.n_classes_, c.settings_)
+    c.network_.load_state_dict(d["state_dict"])
+    c.network_.eval()
+    c.standardizer_ = None
+    if "standardizer" in d:
+        s = Standardizer()
+        s.mean_ = d["standardizer"]["mean"].numpy()
+        s.scale_ = d["standardizer"]["scale"].numpy()
+        s.n_features_in_ = len(s.mean_)
+        c.standardizer_ = s
+    c.history_ = d.get("training", {}).get("history", [])
+    return c

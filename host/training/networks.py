@@ -1,0 +1,93 @@
+"""The three classifiers of the paper by name, built from plain settings (what a model file
+stores), with the input layout each expects and its loss.
+
+    snn           snn.SpikingClassifier, inputs (batch, channels, bins) spike counts;
+                  loss snn.SpikeRate (true rate 0.5, false rate 0.1, the paper's); predicts
+                  the output neuron with the most spikes
+    lstm          baselines.LSTMClassifier, inputs (batch, time, channels) standardised raw
+                  values; cross-entropy
+    transformer   baselines.TransformerClassifier, same inputs; cross-entropy
+"""
+
+import dataclasses
+
+import torch
+import torch.nn.functional as F
+
+from ..baselines.models import LSTMClassifier, TransformerClassifier
+from ..snn import CubaParams, SpikeRate, SpikingClassifier
+
+MODEL_KINDS = ("snn", "lstm", "transformer")
+
+# Defaults of each kind's settings (constructor keywords besides n_inputs and n_classes).
+# The baselines average windows of 16 raw steps (350 Hz -> 21.9 Hz) before the network: on
+# 6.6 s trials that is 145 steps instead of 2321, which makes the five-repeat evaluation of
+# both tables fit in an hour on two CPU cores (self-attention's cost grows with the square of
+# the steps); grasping has little information above a few Hz. The Transformer trains without
+# dropout: on a CPU, drawing the attention dropout masks took 60 % of its forward time, and
+# early stopping on the validation split guards against over-fitting instead.
+DEFAULT_SETTINGS = {
+    "snn": {"hidden": [128, 256, 512, 64], "neuron": dataclasses.asdict(CubaParams()),
+            "quantize_weights": False},
+    "lstm": {"hidden": 128, "layers": 2, "downsample": 16},
+    "transformer": {"d_model": 64, "heads": 4, "layers": 4, "feedforward": 256,
+                    "dropout": 0.0, "downsample": 16},
+}  # fmt: skip
+
+
+def check_kind(kind):
+    if kind not in MODEL_KINDS:
+        raise ValueError("unknown model %r (one of %s)" % (kind, ", ".join(MODEL_KINDS)))
+    return kind
+
+
+def settings_for(kind, overrides=None):
+    """The full settings of a kind: its defaults updated with `overrides`."""
+    settings = dict(DEFAULT_SETTINGS[check_kind(kind)])
+    unknown = set(overrides or {}) - set(settings)
+    if unknown:
+        raise ValueError("unknown %s settings: %s" % (kind, ", ".join(sorted(unknown))))
+    settings.update(overrides or {})
+    return settings
+
+
+def build(kind, n_inputs, n_classes, settings):
+    """A fresh network of `kind` with the given full settings."""
+    s = settings
+    if check_kind(kind) == "snn":
+        return SpikingClassifier(
+            n_inputs, n_classes, hidden=tuple(s["hidden"]), params=CubaParams(**s["neuron"]),
+            quantize_weights=s["quantize_weights"],
+        )  # fmt: skip
+    if kind == "lstm":
+        return LSTMClassifier(n_inputs, n_classes, hidden=s["hidden"], layers=s["layers"],
+                              downsample=s["downsample"])  # fmt: skip
+    return TransformerClassifier(
+        n_inputs, n_classes, d_model=s["d_model"], heads=s["heads"], layers=s["layers"],
+        feedforward=s["feedforward"], dropout=s["dropout"], downsample=s["downsample"],
+    )  # fmt: skip
+
+
+_SPIKE_RATE = SpikeRate()
+
+
+def loss(kind, output, labels):
+    """The kind's loss summed over the batch (SpikeRate's reduction "sum", as lava-dl)."""
+    if kind == "snn":
+        return _SPIKE_RATE(output, labels)
+    return F.cross_entropy(output, labels, reduction="sum")
+
+
+def scores(kind, output):
+    """(batch, classes) scores whose argmax is the prediction: spike counts or logits."""
+    return output.sum(dim=-1) if kind == "snn" else output
+
+
+def confidence(kind, output):
+    """(batch, classes) scores as probabilities: softmax of logits; for the SNN each class's
+    share of the output spikes (uniform when there are none)."""
+    s = scores(kind, output)
+    if kind != "snn":
+        return torch.softmax(s, dim=-1)
+    total = s.sum(dim=-1, keepdim=True)
+    return torch.where(total > 0, s / total.clamp_min(1e-12), torch.full_like(s, 1 / s.shape[-1]))
