@@ -4,10 +4,28 @@ import argparse
 import sys
 
 from .. import __version__
-from . import bench, dataset, decode, flash, hil, import_cmd, material, plot, receive, simulate
+from . import (
+    bench,
+    dataset,
+    decode,
+    encode,
+    evaluate,
+    export,
+    flash,
+    hil,
+    import_cmd,
+    material,
+    plot,
+    receive,
+    simulate,
+    train,
+)  # fmt: skip
 from .common import CliError
 
-SUBCOMMANDS = (receive, decode, hil, flash, bench, simulate, dataset, import_cmd, plot, material)
+SUBCOMMANDS = (
+    receive, decode, hil, flash, bench, simulate, dataset, import_cmd, plot, material, encode,
+    train, evaluate, export,
+)  # fmt: skip
 
 
 def build_parser():

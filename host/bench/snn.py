@@ -1,0 +1,115 @@
+"""SNN training benchmark: one training step (forward, spike-rate loss, backward) of the
+paper's network (inputs -> 128 -> 256 -> 512 -> 64 -> 14 CUBA-LIF blocks) on random input
+spikes, in sample-steps per second (batch x time steps / seconds), for
+
+    fused      this package's network with the C neuron kernel (csrc/cuba.c)
+    torch      the same network with the neuron recurrence as a plain torch loop
+    snntorch   snnTorch: nn.Linear + snn.Synaptic per layer, stepped in Python, the usual way
+               to write it; Synaptic with alpha = 1 - current decay, beta = 1 - voltage
+               decay, the threshold, reset to zero without delay matches the CUBA-LIF neuron
+               (its graph has no inter-layer delay, which costs nothing)
+
+measured side by side in one run: the three alternate, each repeat of each timed once, and
+the medians are compared. The figure is what training costs: the dense synapses' matrix
+products are included and dominate the fused kernel's time.
+"""
+
+import statistics
+import time
+
+import torch
+
+from ..snn import PAPER, SpikeRate, SpikingClassifier
+
+NAME = "snn"
+HELP = "SNN training throughput: fused C kernel vs torch loop vs snnTorch"
+
+HIDDEN = (128, 256, 512, 64)
+
+
+def add_arguments(parser):
+    parser.add_argument("--batch", type=int, default=32)
+    parser.add_argument("--steps", type=int, default=1000, help="time steps per sample (1000)")
+    parser.add_argument("--inputs", type=int, default=100)
+    parser.add_argument("--classes", type=int, default=14)
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--rate", type=float, default=0.05, help="input spike probability")
+    parser.add_argument("--seed", type=int, default=2026)
+
+
+def _snntorch_network(n_inputs, n_classes):
+    try:
+        import snntorch
+    except ImportError:
+        return None
+    sizes = [n_inputs, *HIDDEN, n_classes]
+    linears = torch.nn.ModuleList(
+        torch.nn.Linear(a, b, bias=False) for a, b in zip(sizes[:-1], sizes[1:])
+    )
+    neurons = torch.nn.ModuleList(
+        snntorch.Synaptic(
+            alpha=1 - PAPER.current_decay,
+            beta=1 - PAPER.voltage_decay,
+            threshold=PAPER.threshold,
+            reset_mechanism="zero",
+            reset_delay=False,
+        )  # fmt: skip
+        for _ in linears
+    )
+
+    def forward(x):
+        """x (batch, inputs, time) -> output spikes (batch, classes, time)."""
+        states = [n.init_synaptic() for n in neurons]
+        out = []
+        for x_t in x.permute(2, 0, 1):
+            h = x_t
+            for k, (linear, neuron) in enumerate(zip(linears, neurons)):
+                h, syn, mem = neuron(linear(h), *states[k])
+                states[k] = (syn, mem)
+            out.append(h)
+        return torch.stack(out, dim=-1)
+
+    forward.parameters = linears.parameters
+    return forward
+
+
+def _step(forward, parameters, x, y, loss):
+    for p in parameters():
+        p.grad = None
+    t0 = time.perf_counter()
+    loss(forward(x), y).backward()
+    return time.perf_counter() - t0
+
+
+def run(args):
+    torch.manual_seed(args.seed)
+    x = (torch.rand(args.batch, args.inputs, args.steps) < args.rate).float()
+    y = torch.randint(0, args.classes, (args.batch,))
+    loss = SpikeRate()
+    candidates = {}
+    for backend in ("c", "torch"):
+        net = SpikingClassifier(args.inputs, args.classes, HIDDEN, backend=backend)
+        candidates["fused" if backend == "c" else "torch"] = (net, net.parameters)
+    snntorch_net = _snntorch_network(args.inputs, args.classes)
+    if snntorch_net is not None:
+        candidates["snntorch"] = (snntorch_net, snntorch_net.parameters)
+    times = {name: [] for name in candidates}
+    for repeat in range(args.repeats + 1):  # the first round warms up and is not counted
+        for name, (forward, parameters) in candidates.items():
+            seconds = _step(forward, parameters, x, y, loss)
+            if repeat:
+                times[name].append(seconds)
+    rate = {name: args.batch * args.steps / statistics.median(t) for name, t in times.items()}
+    result = {
+        "batch": args.batch, "steps": args.steps, "inputs": args.inputs,
+        "hidden": list(HIDDEN), "classes": args.classes, "threads": torch.get_num_threads(),
+        "fused_sample_steps_per_s": round(rate["fused"]),
+        "torch_loop_sample_steps_per_s": round(rate["torch"]),
+        "snntorch_sample_steps_per_s": round(rate["snntorch"]) if "snntorch" in rate else None,
+        "speedup_vs_torch_loop": round(rate["fused"] / rate["torch"], 2),
+        "speedup_vs_snntorch": round(rate["fused"] / rate["snntorch"], 2)
+        if "snntorch" in rate else None,
+    }  # fmt: skip
+    if "snntorch" not in rate:
+        result["note"] = "snntorch is not installed (pip install snntorch): no comparison"
+    return result

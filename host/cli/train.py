@@ -1,0 +1,137 @@
+"""neurohand train --data DIR|SPIKES.npz --model snn|lstm|transformer --task object|object-pose
+--out MODEL: train one classifier, with validation, early stopping and a checkpoint at every
+best epoch (MODEL is rewritten atomically, so an interrupted run leaves the best so far)."""
+
+from tqdm import tqdm
+
+from ..dataset import DatasetError
+from ..encoders.trial import SENSOR_SETS
+from ..training import modelfile
+from ..training.data import TASKS, Source
+from ..training.estimator import DEFAULT_EPOCHS, DEFAULT_LEARNING_RATE, DEFAULT_PATIENCE, Classifier
+from ..training.networks import MODEL_KINDS
+from .common import CliError, print_json
+
+
+def add_training_arguments(p):
+    """The options train and evaluate share."""
+    p.add_argument(
+        "--data",
+        required=True,
+        metavar="DIR|SPIKES.npz",
+        help="a dataset folder, or a spike-tensor file (neurohand encode)",
+    )
+    p.add_argument(
+        "--epochs",
+        type=int,
+        default=DEFAULT_EPOCHS,
+        help="most epochs per run (%d)" % DEFAULT_EPOCHS,
+    )
+    p.add_argument(
+        "--lr",
+        type=float,
+        help="Adam's learning rate (%s)"
+        % ", ".join("%s %g" % kv for kv in DEFAULT_LEARNING_RATE.items()),
+    )
+    p.add_argument("--batch-size", type=int, default=32)
+    p.add_argument(
+        "--patience",
+        type=int,
+        default=DEFAULT_PATIENCE,
+        help="stop after this many epochs without a better validation accuracy",
+    )
+    p.add_argument(
+        "--bin-ms",
+        type=float,
+        default=None,
+        help="the SNN's time step: 40 ms for a dataset folder; a whole multiple of a "
+        "spike-tensor file's bins",
+    )
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--no-progress", action="store_true")
+
+
+def check_training_arguments(args):
+    if args.epochs < 1 or args.batch_size < 1 or args.patience < 1:
+        raise CliError("--epochs, --batch-size and --patience must be >= 1")
+    if args.lr is not None and not args.lr > 0:
+        raise CliError("--lr must be > 0")
+    if args.bin_ms is not None and not args.bin_ms > 0:
+        raise CliError("--bin-ms must be > 0")
+
+
+def open_source(args, progress):
+    bar = tqdm(desc="encoding", unit="trial", disable=not progress, leave=False)
+    try:
+        return Source(args.data, progress=bar.update)
+    except DatasetError as error:
+        raise CliError(str(error)) from None
+
+
+def register(subparsers):
+    p = subparsers.add_parser("train", help="train a classifier on a dataset",
+                              description=__doc__)  # fmt: skip
+    add_training_arguments(p)
+    p.add_argument("--model", choices=MODEL_KINDS, default="snn")
+    p.add_argument("--task", choices=tuple(TASKS), default="object")
+    p.add_argument("--sensors", choices=tuple(SENSOR_SETS), default="all")
+    p.add_argument(
+        "--val-fraction",
+        type=float,
+        default=0.15,
+        help="stratified part of the data held out for early stopping (0.15)",
+    )
+    p.add_argument("--out", required=True, metavar="MODEL", help="the model file to write")
+    p.add_argument("--json", action="store_true", help="print a JSON summary")
+    p.set_defaults(func=run)
+
+
+DEFAULT_BIN_MS = 40.0
+
+
+def run(args):
+    check_training_arguments(args)
+    if not 0 <= args.val_fraction < 1:
+        raise CliError("--val-fraction must be in [0, 1)")
+    progress = not args.no_progress
+    source = open_source(args, progress)
+    bin_ms = args.bin_ms if args.bin_ms is not None or source.tensor is not None \
+        else DEFAULT_BIN_MS  # fmt: skip
+    try:
+        inputs = source.inputs(args.model, args.task, args.sensors, bin_ms)
+    except DatasetError as error:
+        raise CliError(str(error)) from None
+
+    def save(classifier):
+        modelfile.save(args.out, modelfile.to_dict(classifier, inputs.classes, args.task,
+                                                   inputs.spec, inputs.channels))  # fmt: skip
+
+    bar = tqdm(total=args.epochs, desc="%s %s" % (args.model, args.task), unit="epoch",
+               disable=not progress)  # fmt: skip
+
+    def on_epoch(record):
+        bar.update(1)
+        bar.set_postfix(loss="%.3f" % record["train_loss"], val="%.3f" % record["val_accuracy"])
+
+    classifier = Classifier(args.model, epochs=args.epochs, learning_rate=args.lr,
+                            batch_size=args.batch_size, val_fraction=args.val_fraction,
+                            patience=args.patience, seed=args.seed, progress=on_epoch,
+                            checkpoint=save)  # fmt: skip
+    try:
+        classifier.fit(inputs.X, inputs.y, n_classes=len(inputs.classes))
+    except OSError as error:
+        raise CliError("cannot write %s: %s" % (args.out, error.strerror or error)) from None
+    finally:
+        bar.close()
+    summary = {
+        "model": args.model, "task": args.task, "sensors": args.sensors, "out": args.out,
+        "samples": len(inputs.y), "classes": len(inputs.classes), "inputs": inputs.X.shape[1:],
+        "epochs_run": len(classifier.history_), "best_epoch": classifier.best_epoch_,
+        "best_val_accuracy": max(h["val_accuracy"] for h in classifier.history_),
+    }  # fmt: skip
+    if args.json:
+        print_json(summary)
+    else:
+        for key, value in summary.items():
+            print("%-20s %s" % (key, value))
+    return 0

@@ -1,0 +1,326 @@
+"""Training and evaluation: the spike-tensor format, the encoding of trials into the network's
+input neurons, the fit / predict estimator of the three models, model files, the paper's
+evaluation protocol, NIR export into snnTorch, and the train / evaluate / export / encode /
+bench snn commands."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from neurohand.cli import main
+from neurohand.dataset import DatasetError, open_dataset
+from neurohand.dataset.spikes import SpikeTensor, encode_dataset, load_spikes, save_spikes
+from neurohand.encoders.trial import bin_spikes, input_neurons, select, trial_spikes
+from neurohand.snn import SpikingClassifier
+from neurohand.training import modelfile
+from neurohand.training.data import Source
+from neurohand.training.estimator import Classifier
+from neurohand.training.evaluate import plan, split, tables
+
+TINY_SNN = {"hidden": [16, 16]}
+
+
+@pytest.fixture(scope="module")
+def grasps(tmp_path_factory):
+    """A small simulated dataset: 2 objects x 3 poses x 4 trials."""
+    out = tmp_path_factory.mktemp("data") / "grasps"
+    assert main(["simulate", "grasp", "--out", str(out), "--objects", "mug,banana",
+                 "--trials-per-pose", "4", "--no-progress"]) == 0  # fmt: skip
+    return out
+
+
+@pytest.fixture(scope="module")
+def tensor(grasps):
+    return encode_dataset(open_dataset(grasps), bin_ms=20.0, workers=1)
+
+
+def test_input_neurons_are_the_paper_s_groups():
+    names, groups = input_neurons()
+    assert len(names) == len(set(names)) == 111
+    counts = {g: groups.count(g) for g in set(groups)}
+    assert counts == {"fingertip": 24, "skin-force": 42, "skin-accel": 21, "skin-temp": 14,
+                      "proprio": 10}  # fmt: skip
+    assert len(select(groups, "all")) == 97  # the temperatures left out, as the paper does
+    assert names[-2:] == ["stretch4.Ia", "stretch4.II"]
+    with pytest.raises(ValueError, match="unknown sensor set"):
+        select(groups, "nose")
+
+
+def test_bin_spikes_counts_per_bin_and_clips():
+    neuron = np.array([0, 0, 1, 1, 1, 0])
+    time_s = np.array([0.0, 0.0199, 0.02, 0.039, 0.5, -0.001])
+    counts = bin_spikes(neuron, time_s, 2, 3, 20.0)
+    np.testing.assert_array_equal(counts, [[2, 0, 0], [0, 2, 0]])  # 0.5 s is past the end
+    many = bin_spikes(np.zeros(300, int), np.zeros(300), 1, 1, 20.0)
+    assert many.dtype == np.uint8 and many[0, 0] == 255
+
+
+def test_a_trial_encodes_into_every_group(grasps, tensor):
+    trial = open_dataset(grasps).load(0)
+    neuron, time_s = trial_spikes(trial)
+    assert neuron.max() < 111 and time_s.min() >= 0
+    assert tensor.spikes.shape[:2] == (24, 111)
+    assert tensor.lengths.max() == tensor.spikes.shape[2]
+    for group in ("fingertip", "skin-force", "proprio"):
+        assert tensor.spikes[:, tensor.channel_indices(group)].sum() > 0, group
+    again = trial_spikes(trial)
+    np.testing.assert_array_equal(neuron, again[0])  # seeded spindle draws
+
+
+def test_spike_tensor_round_trip_and_bad_files(tensor, tmp_path):
+    path = tmp_path / "s.npz"
+    save_spikes(path, tensor)
+    back = load_spikes(path)
+    np.testing.assert_array_equal(back.spikes, tensor.spikes)
+    np.testing.assert_array_equal(back.labels["object_pose"], tensor.labels["object_pose"])
+    assert back.channels == tensor.channels and back.bin_ms == 20.0
+    truncated = tmp_path / "t.npz"
+    truncated.write_bytes(path.read_bytes()[:200])
+    with pytest.raises(DatasetError, match="t.npz"):
+        load_spikes(truncated)
+    with pytest.raises(DatasetError, match="no such file"):
+        load_spikes(tmp_path / "missing.npz")
+    bad = SpikeTensor(tensor.spikes, tensor.lengths, 20.0, tensor.channels, tensor.groups,
+                      {"object": ["a"]}, {"object": np.full(len(tensor), 3)})  # fmt: skip
+    save_spikes(tmp_path / "bad.npz", bad)
+    with pytest.raises(DatasetError, match="labels.object"):
+        load_spikes(tmp_path / "bad.npz")
+
+
+def test_rebinning_a_spike_file_keeps_every_spike(tensor, tmp_path):
+    path = tmp_path / "s.npz"
+    save_spikes(path, tensor)
+    source = Source(path)
+    coarse = source.spikes("object", bin_ms=60.0)
+    fine = source.spikes("object")
+    assert coarse.X.shape[2] == -(-fine.X.shape[2] // 3)
+    assert coarse.X.sum() == fine.X.sum()
+    with pytest.raises(DatasetError, match="whole multiple"):
+        source.spikes("object", bin_ms=30.0)
+
+
+def _separable(n_per_class=12, classes=3, channels=6, steps=30, seed=0):
+    """Spike counts where class k drives channel k hard."""
+    rng = np.random.default_rng(seed)
+    y = np.repeat(np.arange(classes), n_per_class)
+    X = (rng.random((len(y), channels, steps)) < 0.05).astype(np.float32)
+    X[np.arange(len(y)), y] += 1.0
+    return X, y
+
+
+def test_snn_classifier_learns_a_separable_problem():
+    X, y = _separable()
+    seen = []
+    clf = Classifier("snn", epochs=25, learning_rate=1e-2, val_fraction=0.0, batch_size=8,
+                     settings=TINY_SNN, progress=seen.append)  # fmt: skip
+    clf.fit(X, y)
+    assert clf.score(X, y) >= 0.9
+    assert len(seen) == 25 and seen[-1]["train_loss"] < seen[0]["train_loss"]
+    proba = clf.predict_proba(X)
+    np.testing.assert_allclose(proba.sum(axis=1), 1.0, rtol=1e-5)
+
+
+def test_early_stopping_keeps_the_best_epoch_and_checkpoints():
+    X, y = _separable()
+    saved = []
+    clf = Classifier("snn", epochs=40, learning_rate=1e-2, patience=2, batch_size=8,
+                     settings=TINY_SNN,
+                     checkpoint=lambda c: saved.append(c.best_epoch_))  # fmt: skip
+    clf.fit(X, y)
+    val = [h["val_accuracy"] for h in clf.history_]
+    assert len(val) < 40 or max(val) == val[-1]
+    assert saved[-1] == clf.best_epoch_ == 1 + int(np.argmax(val))
+    assert len(val) - clf.best_epoch_ <= 2 or len(val) == 40
+
+
+def test_fit_is_reproducible_with_a_seed():
+    X, y = _separable()
+    a = Classifier("snn", epochs=3, settings=TINY_SNN, seed=4).fit(X, y)
+    b = Classifier("snn", epochs=3, settings=TINY_SNN, seed=4).fit(X, y)
+    for pa, pb in zip(a.network_.parameters(), b.network_.parameters()):
+        assert torch.equal(pa, pb)
+
+
+@pytest.mark.parametrize("kind", ["lstm", "transformer"])
+def test_baselines_learn_and_standardise_on_the_training_part(kind):
+    X, y = _separable(channels=4, steps=64)
+    X = np.ascontiguousarray(X.transpose(0, 2, 1)) * 5 + 3  # (samples, time, channels), offset
+    settings = {"downsample": 4, "layers": 1} if kind == "lstm" else {"downsample": 4, "layers": 1}
+    clf = Classifier(kind, epochs=30, learning_rate=1e-2, val_fraction=0.0, batch_size=8,
+                     settings=settings).fit(X, y)  # fmt: skip
+    assert clf.score(X, y) >= 0.9
+    assert clf.standardizer_.mean_.shape == (4,)
+
+
+def test_bad_estimator_arguments():
+    X, y = _separable()
+    with pytest.raises(ValueError, match="unknown model"):
+        Classifier("gru").fit(X, y)
+    with pytest.raises(ValueError, match="unknown snn settings"):
+        Classifier("snn", settings={"layers": 3}).fit(X, y)
+    with pytest.raises(RuntimeError, match="not fitted"):
+        Classifier("snn").predict(X)
+
+
+def test_model_file_round_trip_without_pickle(tmp_path):
+    X, y = _separable()
+    clf = Classifier("snn", epochs=3, settings=TINY_SNN, val_fraction=0.0).fit(X, y)
+    path = tmp_path / "m.pt"
+    spec = {"input": "spikes", "bin_ms": 20.0, "sensors": "all", "bins": 30}
+    modelfile.save(path, modelfile.to_dict(clf, ["a", "b", "c"], "object", spec,
+                                           ["ch%d" % i for i in range(6)]))  # fmt: skip
+    torch.load(path, weights_only=True)  # loads with no arbitrary unpickling
+    d, back = modelfile.load(path)
+    assert d["classes"] == ["a", "b", "c"] and d["inputs"]["bin_ms"] == 20.0
+    np.testing.assert_array_equal(back.predict(X), clf.predict(X))
+    (tmp_path / "junk.pt").write_bytes(b"not a model")
+    with pytest.raises(modelfile.ModelFileError, match="junk.pt"):
+        modelfile.load(tmp_path / "junk.pt")
+    torch.save({"format": "something else"}, tmp_path / "other.pt")
+    with pytest.raises(modelfile.ModelFileError, match="not a neurohand-model"):
+        modelfile.load(tmp_path / "other.pt")
+
+
+def test_plan_covers_table_one_and_the_ablation():
+    runs = plan(["snn", "lstm", "transformer"], ["object", "object-pose"], ablation=True)
+    assert len(runs) == 6 + 4 and len(set(runs)) == 10
+    assert ("snn", "object-pose", "skin-accel") in runs
+
+
+def test_split_is_stratified_and_refuses_too_few_samples():
+    y = np.repeat(np.arange(4), 10)
+    train, test = split(y, 0.7, seed=1)
+    assert len(train) == 28 and len(test) == 12 and not set(train) & set(test)
+    assert np.bincount(y[test]).tolist() == [3, 3, 3, 3]
+    with pytest.raises(ValueError, match="at least 2 samples"):
+        split(np.array([0, 0, 1]), 0.7, seed=0)
+
+
+def test_tables_summarise_the_repeats():
+    runs = [{"model": "snn", "task": "object", "sensors": "all", "accuracy": a, "seconds": 1.0}
+            for a in (0.8, 0.9)]  # fmt: skip
+    table1, table2 = tables(runs)
+    entry = table1["snn"]["object"]
+    assert entry["mean"] == pytest.approx(0.85) and entry["std"] == pytest.approx(0.05)
+    assert entry["paper"]["mean"] == 0.995 and table2 == {}
+
+
+def _run_snntorch(graph, x):
+    from snntorch.import_nir import import_from_nir
+
+    imported = import_from_nir(graph)
+    state, out = None, []
+    with torch.no_grad():
+        for t in range(x.shape[-1]):
+            spikes, state = imported(x[..., t], state)
+            out.append(spikes)
+    return torch.stack(out, dim=-1)
+
+
+def test_nir_export_gives_snntorch_the_same_spikes():
+    pytest.importorskip("snntorch")
+    from neurohand.snn.nir_export import to_nir
+
+    torch.manual_seed(0)
+    net = SpikingClassifier(20, 5, hidden=(32, 24))
+    for block in net.blocks:
+        block.synapse.linear.weight.data *= 3  # enough activity to compare
+    x = (torch.rand(3, 20, 80) < 0.4).float()
+    with torch.no_grad():
+        ours = net(x)
+    theirs = _run_snntorch(to_nir(net), x)
+    n = len(net.blocks)  # the graph has no inter-layer delays: snnTorch runs n steps ahead
+    assert ours.sum() > 20
+    torch.testing.assert_close(ours[..., n:], theirs[..., :-n], rtol=0, atol=0)
+
+
+def test_nir_export_with_delays_and_file(tmp_path):
+    nir = pytest.importorskip("nir")
+    from neurohand.snn.nir_export import export_nir, to_nir
+
+    net = SpikingClassifier(4, 2, hidden=(3,))
+    graph = to_nir(net, dt=0.04, delays=True)
+    assert sum(isinstance(n, nir.Delay) for n in graph.nodes.values()) == 2
+    lif = graph.nodes["lif0"]
+    np.testing.assert_allclose(lif.tau_syn, 0.04 / 0.25)
+    np.testing.assert_allclose(lif.tau_mem, 0.04 / 0.03, rtol=1e-6)
+    export_nir(net, tmp_path / "net.nir")
+    back = nir.read(tmp_path / "net.nir")
+    np.testing.assert_allclose(back.nodes["fc0"].weight, net.blocks[0].synapse.weight.detach())
+
+
+def test_train_export_and_evaluate_commands(grasps, tmp_path, capsys):
+    model = tmp_path / "snn.pt"
+    assert main(["train", "--data", str(grasps), "--model", "snn", "--task", "object",
+                 "--epochs", "2", "--out", str(model), "--no-progress", "--json"]) == 0  # fmt: skip
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["classes"] == 2 and summary["epochs_run"] <= 2
+    d, _ = modelfile.load(model)
+    assert d["inputs"]["bin_ms"] == 40.0 and len(d["inputs"]["channels"]) == 97
+    out = tmp_path / "snn.nir"
+    assert main(["export", str(model), "--nir", str(out)]) == 0
+    assert out.stat().st_size > 1000
+    capsys.readouterr()
+
+    report = tmp_path / "report" / "eval.md"
+    results = tmp_path / "eval.json"
+    assert main(["evaluate", "--data", str(grasps), "--models", "snn,lstm", "--tasks",
+                 "object-pose", "--repeats", "2", "--epochs", "1", "--ablation",
+                 "--json", str(results), "--report", str(report),
+                 "--no-progress"]) == 0  # fmt: skip
+    r = json.loads(results.read_text())
+    assert len(r["runs"]) == 2 * (2 + 4)
+    assert set(r["table2"]) == {"all", "fingertip", "skin-force", "proprio", "skin-accel"}
+    assert len(r["table1"]["lstm"]["object-pose"]["values"]) == 2
+    text = report.read_text()
+    assert "Table I" in text and "Table II" in text and "97.14%" in text
+    assert (tmp_path / "report" / "eval-confusion-snn-object-pose.png").exists()
+    assert (tmp_path / "report" / "eval-training-curves.png").exists()
+
+
+def test_encode_then_train_from_the_spike_file(grasps, tmp_path, capsys):
+    spikes = tmp_path / "spikes.npz"
+    assert main(["encode", "--data", str(grasps), "--out", str(spikes), "--workers", "1",
+                 "--no-progress"]) == 0  # fmt: skip
+    assert json.loads(capsys.readouterr().out)["channels"] == 111
+    model = tmp_path / "lstm.pt"
+    assert main(["train", "--data", str(spikes), "--model", "lstm", "--task", "object-pose",
+                 "--epochs", "1", "--out", str(model), "--no-progress"]) == 0  # fmt: skip
+    d, _ = modelfile.load(model)
+    assert d["inputs"]["input"] == "spikes-time-major"
+    assert d["n_classes"] == 6 and d["classes"][0] == "banana/lateral_front"  # the classes present
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["train", "--data", "/nonexistent", "--out", "m.pt"], "no such"),
+    (["train", "--data", "/nonexistent", "--out", "m.pt", "--epochs", "0"], "--epochs"),
+    (["export", "/nonexistent.pt", "--nir", "x.nir"], "no such file"),
+    (["evaluate", "--data", "/nonexistent", "--repeats", "0"], "--repeats"),
+])  # fmt: skip
+def test_user_mistakes_are_one_clear_line(argv, message, capsys):
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err
+
+
+def test_export_refuses_a_baseline_model(tmp_path, capsys):
+    X, y = _separable(channels=4, steps=16)
+    clf = Classifier("lstm", epochs=1, val_fraction=0.0).fit(X.transpose(0, 2, 1), y)
+    path = tmp_path / "lstm.pt"
+    modelfile.save(path, modelfile.to_dict(clf, ["a", "b", "c"], "object", {"input": "raw"},
+                                           ["c%d" % i for i in range(4)]))  # fmt: skip
+    assert main(["export", str(path), "--nir", str(tmp_path / "x.nir")]) == 2
+    assert "only spiking models" in capsys.readouterr().err
+
+
+def test_bench_snn_json(capsys):
+    assert main(["bench", "snn", "--json", "--batch", "2", "--steps", "20", "--repeats",
+                 "1"]) == 0  # fmt: skip
+    result = json.loads(capsys.readouterr().out)
+    for key in ("fused_sample_steps_per_s", "torch_loop_sample_steps_per_s",
+                "speedup_vs_torch_loop"):  # fmt: skip
+        assert result[key] > 0
+    if result["snntorch_sample_steps_per_s"] is not None:
+        assert result["speedup_vs_snntorch"] > 0
