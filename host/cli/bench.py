@@ -1,9 +1,9 @@
 """neurohand bench ...: benchmarks that report ratios measured side by side in one run."""
 
-from ..bench import encoders, firmware, protocol, snn
+from ..bench import encoders, firmware, live, protocol, snn
 from .common import print_json
 
-BENCHMARKS = (protocol, firmware, encoders, snn)
+BENCHMARKS = (protocol, firmware, encoders, snn, live)
 
 
 def register(subparsers):

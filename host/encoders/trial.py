@@ -14,8 +14,9 @@ The object and pose tasks leave the temperatures out, as the paper does ("all" b
 neurons); the material task uses them on its own (material.py). A trial without a stream
 gives no spikes for its neurons (a hand without skin still trains on its fingertips).
 
-Binning: the spikes of [k w, (k + 1) w) with w = bin_ms count in bin k (a count, not a 0/1:
-a neuron firing faster than 1 / w keeps its information); counts are clipped to 255 (uint8).
+Binning: the spikes of [k w, (k + 1) w) with w = bin_ms count in bin k (bin_index), a count
+rather than 0/1, so a neuron firing faster than 1 / w keeps its information; counts are
+clipped to 255 (uint8).
 """
 
 import numpy as np
@@ -104,10 +105,21 @@ def trial_spikes(trial, layout=None, seed=0):
     return np.concatenate(neuron), np.concatenate(time_s)
 
 
+BIN_EDGE = 1e-9  # tolerance of the division t / w at a bin edge, in bins
+
+
+def bin_index(time_s, bin_ms, t0_s=0.0):
+    """Bin of each time: floor((t - t0) / w); a time on an edge within float error (a 1 ms
+    step at 2.32 s, 2.32 / 0.04 = 57.999...) opens the next bin, as the step starting there
+    does. Offline binning and the live binner both use this."""
+    t = np.asarray(time_s, dtype=np.float64)
+    return np.floor((t - t0_s) * (1000.0 / bin_ms) + BIN_EDGE).astype(np.int64)
+
+
 def bin_spikes(neuron, time_s, n_neurons, n_bins, bin_ms):
     """(n_neurons, n_bins) uint8 spike counts per bin (module docstring); spikes past the last
     bin are dropped."""
-    k = np.floor(np.asarray(time_s) * (1000.0 / bin_ms)).astype(np.int64)
+    k = bin_index(time_s, bin_ms)
     keep = (k >= 0) & (k < n_bins)
     index = np.asarray(neuron, dtype=np.int64)[keep] * n_bins + k[keep]
     counts = np.bincount(index, minlength=n_neurons * n_bins)

@@ -1,0 +1,43 @@
+"""The streaming classifier of a live trial: a trained SNN (a model file from neurohand train)
+stepped bin by bin with its state carried (snn.Stepper), so that after every bin there is a
+current decision: the class whose output neuron has fired most since the trial began, and
+its confidence, that class's share of the output spikes (0 before any output spike). The
+result after the last bin equals the batch network on the whole trial (the Stepper's
+guarantee).
+"""
+
+import torch
+
+from ..snn import Stepper
+
+
+class LiveClassifier:
+    def __init__(self, model, classifier):
+        """model: the model-file dict, classifier: its estimator (training.modelfile.load)."""
+        if model["model"] != "snn":
+            raise ValueError("live classification needs a spiking model, not %s" % model["model"])
+        self.classes = list(model["classes"])
+        self.channels = list(model["inputs"]["channels"])
+        self.bin_ms = float(model["inputs"]["bin_ms"])
+        self.stepper = Stepper(classifier.network_)
+        self.bins = 0
+
+    def reset(self):
+        self.stepper.reset()
+        self.bins = 0
+
+    def feed(self, counts):
+        """counts (channels, n) of the trial's next n bins."""
+        if counts.shape[1] == 0:
+            return
+        self.stepper.run(torch.from_numpy(counts)[None])
+        self.bins += counts.shape[1]
+
+    def decision(self):
+        """(class name, confidence, output spikes so far)."""
+        if self.stepper.counts is None:
+            return self.classes[0], 0.0, 0
+        counts = self.stepper.counts[0]
+        total = float(counts.sum())
+        k = int(counts.argmax())
+        return self.classes[k], (float(counts[k]) / total if total else 0.0), int(total)
