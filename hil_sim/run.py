@@ -33,10 +33,14 @@ CLOCK_WARMUP_S = 3.0  # clock error is scored once a session has had this long t
 _PERIOD = 1 << 30  # the simulated crystal's tick counter period
 
 
-def write_world(work, uart_path, plan, duration, seed, drift_ppm, t0_us):
-    """The world file, stretch trace and firmware config_local of a run, in work."""
-    angle, stretch = flex_and_release(duration + 5, N_SENSORS, TRACE_RATE_HZ, seed)
-    write_trace(work / "trace.bin", angle, stretch)
+def write_world(work, uart_path, plan, duration, seed, drift_ppm, t0_us, trace=None,
+                full_stretch_mm=FULL_STRETCH_MM):  # fmt: skip
+    """The world file, stretch trace and firmware config_local of a run, in work. trace:
+    (angle_deg, stretch_mm) arrays at TRACE_RATE_HZ, by default flex-and-release cycles;
+    full_stretch_mm: the stretch the firmware's calibration takes as full flexion."""
+    if trace is None:
+        trace = flex_and_release(duration + 5, N_SENSORS, TRACE_RATE_HZ, seed)
+    write_trace(work / "trace.bin", *trace)
     world = {
         "t0_us": t0_us,
         "trace": str(work / "trace.bin"),
@@ -53,7 +57,7 @@ def write_world(work, uart_path, plan, duration, seed, drift_ppm, t0_us):
         "unique_id": "246f28%06x" % (seed & 0xFFFFFF),
     }
     (work / "world.json").write_text(json.dumps(world))
-    full = int(FULL_STRETCH_MM * 64)
+    full = int(full_stretch_mm * 64)
     calibration = {name: (0, full) for name in FINGERS}
     (work / "config_local.py").write_text(
         "import os\n"

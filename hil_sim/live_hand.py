@@ -1,0 +1,99 @@
+"""The simulated hand played in real time: a schedule of simulated grasps (hil_sim.grasp,
+the same trials the datasets hold), back to back with an empty hand between them, as the
+sources of the emulated OptoForce DAQ and skin cells and as the stretch trace the firmware's
+simulated Bend Labs sensors read.
+
+Between trials (and before the first) the hand is open and empty: fingertip forces and skin
+forces are what the next trial starts with (its offsets and noise), temperatures and
+accelerations its first values, the stretch its first sample. Within a trial every signal is
+the trial's own samples: held (the skin, event driven) or linearly interpolated (fingertip,
+stretch), so the emulators resample them at their own clocks.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .grasp import make_trial, trial_specs
+from .traces import TRACE_RATE_HZ
+
+STRETCH_FULL_MM = 13.0  # the grasp world's full flexion (grasp.STRETCH_MM_PER_DEG x 100 deg)
+
+
+@dataclass
+class Scheduled:
+    start_s: float  # on the session's clock (0 = the session's start)
+    end_s: float
+    labels: dict
+
+
+class SimulatedHand:
+    def __init__(self, specs, gap_s=1.5, first_s=1.0):
+        self.trials = [make_trial(spec) for spec in specs]
+        self.schedule, t = [], first_s
+        for trial in self.trials:
+            self.schedule.append(Scheduled(t, t + trial.duration_s, dict(trial.labels)))
+            t += trial.duration_s + gap_s
+        self.duration_s = t
+        self._starts = np.array([s.start_s for s in self.schedule])
+
+    @classmethod
+    def random(cls, n_trials, seed, objects=None, **kw):
+        """n_trials grasps of objects and poses drawn at random (every spec seeded)."""
+        specs = trial_specs(1, seed, objects) if objects else trial_specs(1, seed)
+        rng = np.random.default_rng(seed)
+        return cls([specs[k] for k in rng.choice(len(specs), n_trials)], **kw)
+
+    def _locate(self, t):
+        """(trial index, time within it): the trial running at t, or the next one (time < 0)
+        in a gap, or the last one after the schedule."""
+        k = int(np.searchsorted(self._starts, t, side="right")) - 1
+        if k < 0:
+            return 0, t - self._starts[0]
+        if t - self._starts[k] > self.trials[k].duration_s and k + 1 < len(self.trials):
+            return k + 1, t - self._starts[k + 1]
+        return k, t - self._starts[k]
+
+    def fingertip(self, t):
+        """(4, 3) forces in N at session time t."""
+        k, tt = self._locate(t)
+        s = self.trials[k].streams["fingertip"]
+        row = [np.interp(tt, s.t, s.values[:, c]) for c in range(s.values.shape[1])]
+        return np.reshape(row, (-1, 3))
+
+    def skin_source(self, cell):
+        """source(t) -> (forces, accelerations, temperatures) of one cell (EmulatedSkin)."""
+
+        def source(t):
+            k, tt = self._locate(t)
+            s = self.trials[k].streams["skin"]
+            rows = np.flatnonzero(s.source == cell)
+            if not len(rows):
+                return (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (25.0, 25.0)
+            i = rows[max(0, int(np.searchsorted(s.t[rows], tt, side="right")) - 1)]
+            v = s.values[i]
+            return tuple(v[0:3]), tuple(v[3:6]), tuple(v[6:8])
+
+        return source
+
+    def stretch_trace(self, rate_hz=TRACE_RATE_HZ, extra_s=5.0):
+        """(angle_deg, stretch_mm) arrays (samples, 5) over the whole session, for
+        traces.write_trace."""
+        grid = np.arange(int((self.duration_s + extra_s) * rate_hz) + 1) / rate_hz
+        located = [self._locate(t) for t in grid]
+        which = np.array([k for k, _ in located])
+        within = np.array([tt for _, tt in located])
+        angle = np.zeros((len(grid), 5))
+        stretch = np.zeros((len(grid), 5))
+        for k, trial in enumerate(self.trials):
+            rows = which == k
+            s = trial.streams["stretch"]
+            for f in range(5):
+                angle[rows, f] = np.interp(within[rows], s.t, s.values[:, 2 * f])
+                stretch[rows, f] = np.interp(within[rows], s.t, s.values[:, 2 * f + 1])
+        return angle, stretch
+
+    def truth_at(self, t):
+        """Labels of the scheduled trial whose [start, end] is nearest to t."""
+        gaps = [max(s.start_s - t, t - s.end_s, 0.0) for s in self.schedule]
+        return self.schedule[int(np.argmin(gaps))].labels
