@@ -119,3 +119,111 @@ def test_bench_live_json(capsys):
     result = json.loads(capsys.readouterr().out)
     assert 0 < result["realtime_fraction"] and result["bins"] == 50
     assert result["decision_latency_ms"]["median"] > 0 and result["late_spikes"] == 0
+
+
+class _Force:
+    def __init__(self, t, forces):
+        self.host_time_s, self.forces = t, forces
+
+
+class _Lost:
+    lost = True
+
+    def counters(self):
+        return {}
+
+
+def _fingertip_model():
+    """An untrained SNN over the fingertip neurons, as a model file would hold it."""
+    from neurohand.encoders.trial import input_neurons, select
+
+    names, groups = input_neurons()
+    channels = [names[k] for k in select(groups, "fingertip")]
+    torch.manual_seed(1)
+    net = SpikingClassifier(len(channels), 2, hidden=(8,)).eval()
+
+    class Fitted:
+        network_ = net
+
+    model = {"model": "snn", "classes": ["mug", "can"], "task": "object",
+             "inputs": {"channels": channels, "bin_ms": 40.0, "input": "spikes"}}  # fmt: skip
+    return model, Fitted()
+
+
+def test_runner_segments_a_grasp_and_feeds_the_offline_bins():
+    from neurohand.encoders.hand import encode_trial
+    from neurohand.live.runner import LiveRunner
+
+    model, fitted = _fingertip_model()
+    events = []
+    runner = LiveRunner(model, fitted, on_event=lambda kind, info: events.append((kind, info)))
+    runner.t0 = 0.0
+    runner.add_source("skin", _Lost())
+    t = np.arange(0, 6, 1 / 350)
+    grip = np.clip(np.sin(np.pi * (t - 1.5) / 3.0), 0, None) * 4.0  # a grasp from 1.5 to 4.5 s
+    forces = np.zeros((len(t), 12))
+    forces[:, 2::3] = grip[:, None] / 4  # Fz of each fingertip
+    for end in np.arange(0.02, 6.0001, 0.02):
+        for k in np.flatnonzero((t >= end - 0.02) & (t < end)):
+            runner.on_force(_Force(t[k], forces[k].reshape(4, 3)))
+        runner.step(end + runner.margin_s)  # everything up to `end` has arrived
+    kinds = [k for k, _ in events]
+    assert kinds.count("start") == 1 and kinds.count("final") == 1
+    assert kinds.count("source-lost") == 1  # reported once, not fatal
+    final = dict(events)["final"]
+    # the grip falls below `off` above rest (the rest level took up some of the slow rise
+    # before the onset) shortly before the sine ends at 4.5 s
+    off = runner.segmenter.params.off
+    release = 4.5 - 3 / np.pi * np.arcsin(off / 4)
+    assert release - 0.1 < final["release_s"] <= release
+    assert final["decision"] in ("mug", "can")
+    # what the classifier was fed are the bins an offline encoding of the samples gives
+    spikes = encode_trial({"fingertip": (t, forces)}, 6.0)
+    layout_names = runner.layout.neuron_names()
+    index = {n: k for k, n in enumerate(model["inputs"]["channels"])}
+    keep = np.array([layout_names[n] in index for n in spikes.neuron])
+    rows = np.array([index[layout_names[n]] for n in spikes.neuron[keep]])
+    offline = bin_spikes(rows, spikes.time_s[keep], len(index), 150, 40.0)
+    fed = runner.trial_inputs[0]
+    first = int(np.floor(final["window_start_s"] / 0.04))
+    np.testing.assert_array_equal(fed, offline[:, first : first + fed.shape[1]])
+
+
+def _small_model(tmp_path_factory):
+    out = tmp_path_factory.mktemp("live") / "grasps"
+    assert main(["simulate", "grasp", "--out", str(out), "--objects", "mug,banana",
+                 "--trials-per-pose", "2", "--no-progress"]) == 0  # fmt: skip
+    model = out.parent / "snn.pt"
+    assert main(["train", "--data", str(out), "--epochs", "1", "--out", str(model),
+                 "--no-progress"]) == 0  # fmt: skip
+    return model
+
+
+def test_run_sim_classifies_a_live_grasp(tmp_path_factory, capsys):
+    model = _small_model(tmp_path_factory)
+    capsys.readouterr()
+    assert main(["run", "--sim", "--model", str(model), "--trials", "1", "--json"]) == 0
+    events = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    kinds = [e["event"] for e in events]
+    assert "start" in kinds and "status" in kinds
+    final = [e for e in events if e["event"] == "final"]
+    assert len(final) == 1 and not final[0].get("stopped")  # the release was found
+    assert final[0]["decision"] in ("mug", "banana") and final[0]["true"]
+    status = [e for e in events if e["event"] == "status"][-1]
+    assert status["esp32"]["received"] > 0 and status["optoforce"]["received"] > 0
+    assert status["skin"]["received"] > 0 and status["esp32"]["aligned"]
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["run", "--sim", "--model", "/nonexistent.pt"], "no such file"),
+    (["run", "--model", "m.pt"], "one of the arguments"),
+    (["demo", "--trials", "0"], "--trials"),
+])  # fmt: skip
+def test_run_mistakes_are_one_clear_line(argv, message, capsys):
+    try:
+        code = main(argv)
+    except SystemExit as exit:  # argparse's usage errors
+        code = exit.code
+    assert code == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err

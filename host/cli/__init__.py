@@ -8,6 +8,7 @@ from . import (
     bench,
     dataset,
     decode,
+    demo,
     encode,
     evaluate,
     export,
@@ -17,6 +18,7 @@ from . import (
     material,
     plot,
     receive,
+    run,
     simulate,
     train,
 )  # fmt: skip
@@ -24,7 +26,7 @@ from .common import CliError
 
 SUBCOMMANDS = (
     receive, decode, hil, flash, bench, simulate, dataset, import_cmd, plot, material, encode,
-    train, evaluate, export,
+    train, evaluate, export, run, demo,
 )  # fmt: skip
 
 

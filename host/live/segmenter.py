@@ -1,9 +1,13 @@
-"""Trials found in the signals: a grasp begins when the hand's grip rises above `on` and ends
-(the release) when it has stayed below `off` for `hold_s`.
+"""Trials found in the signals: a grasp begins when the hand's grip rises `on` above its
+resting level and ends (the release) when it has stayed less than `off` above it for
+`hold_s`.
 
-The grip signal is the sum over the fingertips of the normal force magnitude, in N (the
-fingertip stream; any scalar that is ~0 when the hand is empty works). Hysteresis (on > off)
-keeps noise from splitting a trial; `hold_s` keeps a brief slip from ending it. A trial's
+The grip signal is the sum over the fingertips of the force magnitude, in N (the fingertip
+stream; any scalar that rises with contact works). Its resting level is tracked while no
+trial runs (an exponential average with time constant `baseline_tau_s`) and frozen during a
+trial, so offset drift of the sensors (tens of mN per minute on an OptoForce) does not hold a
+trial open. Hysteresis (on > off) keeps noise from splitting a trial; `hold_s` keeps a brief
+slip from ending it. A trial's
 window opens `lead_s` before the onset, so the classifier sees the closing as training
 trials show it (the simulated and recorded trials start with the approach, a second or more
 before contact).
@@ -14,11 +18,14 @@ from dataclasses import dataclass
 
 @dataclass
 class SegmenterParams:
-    on: float = 0.5  # N: grip that starts a trial
-    off: float = 0.2  # N: grip below which the release counts
+    # Grasps load the four fingertips with several N to tens of N in all; an empty hand's
+    # sensors drift by a few tenths of a N over a trial, which `off` must stay above.
+    on: float = 1.5  # N above rest: grip that starts a trial
+    off: float = 0.75  # N above rest: grip below which the release counts
     hold_s: float = 0.3  # s the grip must stay below `off` for the release
     lead_s: float = 1.0  # s of signal before the onset that belong to the trial
     min_trial_s: float = 0.5  # shorter contacts are touches, not grasps
+    baseline_tau_s: float = 2.0  # s: how fast the resting level follows drift
 
 
 class Segmenter:
@@ -32,11 +39,27 @@ class Segmenter:
             raise ValueError("the thresholds must satisfy on > off >= 0")
         self.in_trial = False
         self.onset_s = None
+        self.baseline = None
+        self._last_t = None
         self._below_since = None
+
+    def _track(self, t, grip):
+        if self.baseline is None:
+            self.baseline = grip
+        else:
+            dt = max(0.0, t - self._last_t)
+            k = min(1.0, dt / self.params.baseline_tau_s)
+            self.baseline += k * (grip - self.baseline)
+        self._last_t = t
 
     def update(self, t, grip):
         p = self.params
+        if self.baseline is None:
+            self._track(t, grip)
+        grip -= self.baseline
         if not self.in_trial:
+            if grip < p.on:
+                self._track(t, grip + self.baseline)
             if grip >= p.on:
                 self.in_trial, self.onset_s, self._below_since = True, t, None
                 return ("start", t - p.lead_s)

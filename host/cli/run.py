@@ -1,0 +1,201 @@
+"""neurohand run (--sim | --esp32 PORT --optoforce PORT --skin ADDR) --model MODEL: the hand
+live. Every source is read concurrently and encoded as it arrives; trials (grasp to release)
+are found in the fingertip grip; the spiking classifier decides as each trial unfolds
+(printed every half second) and gives its final decision at the release. --sim plays fresh
+simulated grasps in real time through the real firmware in the MicroPython unix port and the
+emulated DAQ and skin. A status line every 2 s shows each source; a source that dies is
+reported and the others go on. Ctrl-C ends it with a summary."""
+
+import json
+import sys
+
+from ..live.runner import LiveRunner
+from ..live.segmenter import Segmenter, SegmenterParams
+from ..live.sources import open_sources
+from ..serial_link import PortError
+from ..training import modelfile
+from .common import CliError
+
+
+def register(subparsers):
+    p = subparsers.add_parser("run", help="run the hand live (or the simulated hand) with a model",
+                              description=__doc__)  # fmt: skip
+    where = p.add_mutually_exclusive_group(required=True)
+    where.add_argument("--sim", action="store_true", help="the simulated hand, in real time")
+    where.add_argument("--esp32", metavar="PORT", help="the ESP32's serial port")
+    p.add_argument("--optoforce", metavar="PORT", help="the OptoForce DAQ's serial port")
+    p.add_argument(
+        "--skin",
+        metavar="ADDR",
+        help="the skin adapter: a serial port or udp:HOST:PORT to listen on",
+    )
+    p.add_argument("--model", required=True, metavar="MODEL", help="a spiking model file")
+    p.add_argument(
+        "--duration",
+        type=float,
+        help="seconds to run (default: until Ctrl-C; --sim: until its trials are done)",
+    )
+    p.add_argument("--trials", type=int, default=6, help="--sim: grasps to play (6)")
+    p.add_argument("--seed", type=int, default=7, help="--sim: which grasps")
+    p.add_argument("--faults", default="", help="--sim: faults, as neurohand hil --faults")
+    p.add_argument(
+        "--grip-on", type=float, default=SegmenterParams.on, help="N of grip that starts a trial"
+    )
+    p.add_argument(
+        "--grip-off",
+        type=float,
+        default=SegmenterParams.off,
+        help="N of grip below which the release counts",
+    )
+    p.add_argument("--json", action="store_true", help="print events as JSON lines")
+    p.set_defaults(func=run)
+
+
+def load_live_model(path):
+    try:
+        model, classifier = modelfile.load(path)
+    except modelfile.ModelFileError as error:
+        raise CliError(str(error)) from None
+    if model["model"] != "snn":
+        raise CliError("%s is a %s model: running live needs a spiking model"
+                       % (path, model["model"]))  # fmt: skip
+    if model["inputs"].get("input") != "spikes":
+        raise CliError("%s was trained on a spike-tensor file's channels; live input needs a "
+                       "model trained on a dataset of this hand" % path)  # fmt: skip
+    return model, classifier
+
+
+class Printer:
+    """Formats the runner's events as lines (or JSON lines); knows the truth in --sim."""
+
+    def __init__(self, as_json=False, truth=None, out=None):
+        self.as_json, self.truth = as_json, truth
+        self.out = out if out is not None else sys.stdout
+
+    def __call__(self, kind, info):
+        if self.truth is not None and kind == "final":
+            info["true"] = self.truth(info)
+        if self.as_json:
+            self.out.write(json.dumps(dict(info, event=kind), default=float) + "\n")
+        else:
+            line = self._line(kind, info)
+            if line:
+                self.out.write(line + "\n")
+        self.out.flush()
+
+    def _line(self, kind, i):
+        if kind == "start":
+            return "%7.2f s  trial %d: grasp (window from %.2f s)" % (
+                i["onset_s"],
+                i["index"] + 1,
+                i["window_start_s"],
+            )
+        if kind == "decision":
+            return "%7.2f s  trial %d: %-28s %.2f (%d output spikes)" % (
+                i["t"],
+                i["index"] + 1,
+                i["decision"],
+                i["confidence"],
+                i["output_spikes"],
+            )
+        if kind == "final":
+            mark = ""
+            if "true" in i:
+                mark = "  true %s %s" % (i["true"], "OK" if i["true"] == i["decision"] else "X")
+            return "%7.2f s  trial %d FINAL: %s (%.2f), %.0f ms after release%s" % (
+                i["t"],
+                i["index"] + 1,
+                i["decision"],
+                i["confidence"],
+                i["decision_latency_ms"],
+                mark,
+            )
+        if kind == "cancel":
+            return "%7.2f s  (a touch, not a grasp)" % i["t"]
+        if kind == "source-lost":
+            return "%7.2f s  %s LOST: reported, going on without it" % (i["t"], i["source"])
+        if kind == "status":
+            parts = []
+            for name in ("esp32", "optoforce", "skin"):
+                if name in i:
+                    s = i[name]
+                    extra = ""
+                    if name == "esp32":
+                        extra = " crc %d lost %d resets %d%s" % (
+                            s.get("crc_errors", 0),
+                            s.get("frames_lost", 0),
+                            s["resets"],
+                            " faulted " + ",".join(s["faulted"]) if s["faulted"] else "",
+                        )
+                    parts.append("%s %d%s%s" % (name, s["received"], extra,
+                                                " LOST" if s["lost"] else ""))  # fmt: skip
+            return "%7.2f s  status: %s" % (i["t"], "; ".join(parts))
+        return None
+
+
+def run_live(model, classifier, ports, duration_s, printer, grip=None, stop=None):
+    """A LiveRunner on the given ports for duration_s; returns (runner, trials)."""
+    params = SegmenterParams() if grip is None else SegmenterParams(on=grip[0], off=grip[1])
+    try:
+        segmenter = Segmenter(params)
+    except ValueError as error:
+        raise CliError(str(error)) from None
+    runner = LiveRunner(model, classifier, segmenter=segmenter, on_event=printer)
+    try:
+        opened = open_sources(runner, **ports)
+    except (PortError, ValueError) as error:
+        raise CliError(str(error)) from None
+    try:
+        trials = runner.run(duration_s, stop)
+    except KeyboardInterrupt:
+        trials = runner.trials
+    finally:
+        for source in opened:
+            source.close()
+    return runner, trials
+
+
+def run(args):
+    model, classifier = load_live_model(args.model)
+    grip = (args.grip_on, args.grip_off)
+    if not args.sim:
+        ports = {"esp32": args.esp32, "optoforce": args.optoforce, "skin": args.skin}
+        runner, trials = run_live(model, classifier, ports, args.duration,
+                                  Printer(args.json), grip)  # fmt: skip
+        _summary(trials, args.json)
+        return 0
+    from hil_sim.live_hand import SimulatedHand
+    from hil_sim.live_run import SimulatedHandLink
+
+    if args.trials < 1:
+        raise CliError("--trials must be >= 1")
+    hand = SimulatedHand.random(args.trials, args.seed)
+    try:
+        link = SimulatedHandLink(hand, seed=args.seed, faults=args.faults)
+    except ValueError as error:
+        raise CliError(str(error)) from None
+    with link:
+        printer = Printer(args.json, truth=_truth(hand, link, model))
+        duration = args.duration if args.duration is not None else hand.duration_s + 1.0
+        runner, trials = run_live(model, classifier, link.ports, duration, printer, grip)
+    _summary(trials, args.json)
+    return 0
+
+
+def _truth(hand, link, model):
+    """info -> the true class name of the scheduled grasp at the trial's onset."""
+    key = "object_pose" if model["task"] == "object-pose" else "object"
+
+    def truth(info):
+        return hand.truth_at(info["onset_clock_s"] - link.origin_s).get(key)
+
+    return truth
+
+
+def _summary(trials, as_json):
+    judged = [t for t in trials if "true" in t]
+    correct = sum(t["true"] == t["decision"] for t in judged)
+    if as_json:
+        return
+    print("%d trials%s" % (len(trials), ", %d of %d right" % (correct, len(judged))
+                           if judged else ""))  # fmt: skip
