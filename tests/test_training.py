@@ -162,6 +162,17 @@ def test_bad_estimator_arguments():
         Classifier("snn", settings={"layers": 3}).fit(X, y)
     with pytest.raises(RuntimeError, match="not fitted"):
         Classifier("snn").predict(X)
+    with pytest.raises(ValueError, match="device must be"):
+        Classifier("snn", device="gpu").fit(X, y)
+    if not torch.cuda.is_available():
+        with pytest.raises(ValueError, match="no CUDA device"):
+            Classifier("snn", device="cuda").fit(X, y)
+
+
+def test_device_auto_trains_where_torch_can():
+    X, y = _separable()
+    clf = Classifier("snn", epochs=2, settings=TINY_SNN, device="auto").fit(X, y)
+    assert clf.predict(X).shape == y.shape
 
 
 def test_model_file_round_trip_without_pickle(tmp_path):

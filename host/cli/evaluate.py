@@ -62,7 +62,7 @@ def run(args):
     bin_ms = args.bin_ms if args.bin_ms is not None or source.tensor is not None \
         else DEFAULT_BIN_MS  # fmt: skip
     options = {"epochs": args.epochs, "learning_rate": args.lr, "batch_size": args.batch_size,
-               "patience": args.patience, "bin_ms": bin_ms}  # fmt: skip
+               "patience": args.patience, "bin_ms": bin_ms, "device": args.device}  # fmt: skip
     bar = tqdm(desc="runs", unit="run", disable=not progress)
 
     def on_run(done, total, result):

@@ -48,6 +48,12 @@ def add_training_arguments(p):
         "spike-tensor file's bins",
     )
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--device",
+        choices=("cpu", "cuda", "auto"),
+        default="cpu",
+        help="where to train (auto: a GPU if torch sees one)",
+    )
     p.add_argument("--no-progress", action="store_true")
 
 
@@ -116,9 +122,11 @@ def run(args):
     classifier = Classifier(args.model, epochs=args.epochs, learning_rate=args.lr,
                             batch_size=args.batch_size, val_fraction=args.val_fraction,
                             patience=args.patience, seed=args.seed, progress=on_epoch,
-                            checkpoint=save)  # fmt: skip
+                            checkpoint=save, device=args.device)  # fmt: skip
     try:
         classifier.fit(inputs.X, inputs.y, n_classes=len(inputs.classes))
+    except ValueError as error:
+        raise CliError(str(error)) from None
     except OSError as error:
         raise CliError("cannot write %s: %s" % (args.out, error.strerror or error)) from None
     finally:

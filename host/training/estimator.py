@@ -30,7 +30,7 @@ DEFAULT_PATIENCE = 4
 class Classifier:
     def __init__(self, model="snn", epochs=DEFAULT_EPOCHS, learning_rate=None, batch_size=32,
                  val_fraction=0.15, patience=DEFAULT_PATIENCE, seed=0, settings=None, progress=None,
-                 checkpoint=None):  # fmt: skip
+                 checkpoint=None, device="cpu"):  # fmt: skip
         self.model = model
         self.epochs = epochs
         self.learning_rate = learning_rate
@@ -41,6 +41,7 @@ class Classifier:
         self.settings = settings
         self.progress = progress
         self.checkpoint = checkpoint
+        self.device = device
 
     # -- fitting --------------------------------------------------------------------------
 
@@ -50,6 +51,16 @@ class Classifier:
             raise ValueError("epochs and batch_size must be >= 1")
         if not 0 <= self.val_fraction < 1:
             raise ValueError("val_fraction must be in [0, 1)")
+        if self.device not in ("cpu", "cuda", "auto"):
+            raise ValueError("device must be 'cpu', 'cuda' or 'auto'")
+        if self.device == "cuda" and not torch.cuda.is_available():
+            raise ValueError("device 'cuda' asked for, but torch sees no CUDA device")
+
+    def _torch_device(self):
+        """auto: a GPU where torch sees one (the SNN then runs its plain torch loops there)."""
+        if self.device == "auto":
+            return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+        return torch.device(self.device)
 
     def fit(self, X, y, n_classes=None):
         self._check_params()
@@ -68,6 +79,7 @@ class Classifier:
         n_inputs = X.shape[1] if self.model == "snn" else X.shape[2]
         self.n_inputs_ = int(n_inputs)
         self.network_ = networks.build(self.model, n_inputs, self.n_classes_, self.settings_)
+        self.network_.to(self._torch_device())
         optimizer = torch.optim.Adam(self.network_.parameters(), lr=rate)
         train_t = torch.from_numpy(self._prepare(X_train))
         val_t = torch.from_numpy(self._prepare(X_val)) if len(X_val) else None
@@ -118,15 +130,16 @@ class Classifier:
         total, correct = 0.0, 0
         for start in range(0, len(order), self.batch_size):
             idx = order[start : start + self.batch_size]
-            labels = torch.from_numpy(y[idx])
-            output = self.network_(X[idx])
+            device = next(self.network_.parameters()).device
+            labels = torch.from_numpy(y[idx]).to(device)
+            output = self.network_(X[idx].to(device))
             batch_loss = networks.loss(self.model, output, labels)
             optimizer.zero_grad()
             batch_loss.backward()
             optimizer.step()
             total += float(batch_loss.detach())
             pred = networks.scores(self.model, output.detach()).argmax(dim=-1)
-            correct += int((pred == labels).sum())
+            correct += int((pred == labels).sum().cpu())
         return total / len(y), correct / len(y)
 
     def _accuracy(self, X, y):
@@ -137,9 +150,10 @@ class Classifier:
     @torch.no_grad()
     def _outputs(self, X, batch_size=64):
         was_training = self.network_.training
+        device = next(self.network_.parameters()).device
         self.network_.eval()
         try:
-            return torch.cat([self.network_(X[i : i + batch_size])
+            return torch.cat([self.network_(X[i : i + batch_size].to(device)).cpu()
                               for i in range(0, len(X), batch_size)])  # fmt: skip
         finally:
             self.network_.train(was_training)

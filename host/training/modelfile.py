@@ -41,7 +41,9 @@ def to_dict(classifier, classes, task, inputs_spec, channels):
         "settings": classifier.settings_,
         "n_inputs": classifier.n_inputs_,
         "n_classes": classifier.n_classes_,
-        "state_dict": {k: v.detach().clone() for k, v in classifier.network_.state_dict().items()},
+        "state_dict": {
+            k: v.detach().cpu().clone() for k, v in classifier.network_.state_dict().items()
+        },
         "classes": list(classes),
         "task": task,
         "inputs": dict(inputs_spec, channels=list(channels)),
