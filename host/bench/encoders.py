@@ -71,16 +71,23 @@ def _best(fn, repeats):
     return best, result
 
 
-def _stream(streams, duration_s, chunk_s, threads=None):
-    encoder = HandEncoder(threads=threads)
+def chunk_streams(streams, duration_s, chunk_s):
+    """[(end, {source: (times, values)})]: the recording cut into chunks of chunk_s, as a
+    live host receives it (done before a benchmark's clock starts)."""
     edges = np.append(np.arange(0, duration_s, chunk_s), duration_s)
-    slices = []  # cut the recording into chunks before the clock starts
+    slices = []
     for start, end in zip(edges[:-1], edges[1:]):
         chunk = {}
         for source, (times, values) in streams.items():
             m = (times >= start) & (times < end)
             chunk[source] = (times[m], values[m])
         slices.append((end, chunk))
+    return slices
+
+
+def _stream(streams, duration_s, chunk_s, threads=None):
+    encoder = HandEncoder(threads=threads)
+    slices = chunk_streams(streams, duration_s, chunk_s)
 
     def run():
         out = []

@@ -29,7 +29,7 @@ from ..live.binner import Binner
 from ..live.decision import LiveClassifier
 from ..live.segmenter import Segmenter
 from ..snn import SpikingClassifier
-from .encoders import grasp_streams
+from .encoders import chunk_streams, grasp_streams
 
 NAME = "live"
 HELP = "the live host loop (encoders, binning, segmenter, streaming SNN) against real time"
@@ -47,18 +47,6 @@ def add_arguments(parser):
 class _Network:
     def __init__(self, network):
         self.network_ = network
-
-
-def _chunks(streams, duration_s, chunk_s):
-    edges = np.append(np.arange(0, duration_s, chunk_s), duration_s)
-    out = []
-    for start, end in zip(edges[:-1], edges[1:]):
-        chunk = {}
-        for source, (times, values) in streams.items():
-            m = (times >= start) & (times < end)
-            chunk[source] = (times[m], values[m])
-        out.append((end, chunk))
-    return out
 
 
 def run(args):
@@ -93,7 +81,7 @@ def _run(args):
     binner.register("host", layout.neuron_names())
     binner.register("esp32", names[layout.n_neurons :])
     segmenter = Segmenter()
-    chunks = _chunks(streams, args.seconds, args.chunk_ms / 1000.0)
+    chunks = chunk_streams(streams, args.seconds, args.chunk_ms / 1000.0)
     normal = [3 * k + 2 for k in range(len(layout.fingertips))]
 
     latencies, snn_s = [], 0.0
