@@ -19,6 +19,9 @@ FIRMWARE = ROOT / "firmware"
 TARGET = Path(__file__).resolve().parent / "target"
 RESET_EXIT_CODE = 75  # hil_sim.target.machine.RESET_EXIT_CODE
 REBOOT_S = 0.3  # power-on to main.py on an ESP32 is a few hundred ms
+# How long a stopped firmware gets to exit on its SIGINT before it is killed: its spike log
+# (the HIL's ground truth) is flushed on the way out, which a loaded machine can delay.
+STOP_WAIT_S = 10.0
 
 
 class SimulatedDevice:
@@ -57,7 +60,7 @@ class SimulatedDevice:
         if self.process is not None and self.process.poll() is None:
             self.process.send_signal(signal.SIGINT)  # stops it at once; files get flushed
             try:
-                self.process.wait(timeout=2)
+                self.process.wait(timeout=STOP_WAIT_S)
             except subprocess.TimeoutExpired:
                 self.process.kill()
                 self.process.wait()
@@ -85,7 +88,7 @@ class SimulatedDevice:
         if self.process is not None and self.process.poll() is None:
             self.process.send_signal(signal.SIGINT)
             try:
-                self.process.wait(timeout=2)
+                self.process.wait(timeout=STOP_WAIT_S)
             except subprocess.TimeoutExpired:
                 self.process.kill()
                 self.process.wait()

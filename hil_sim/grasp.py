@@ -34,7 +34,15 @@ import numpy as np
 
 from neurohand.dataset import Stream, Trial
 from neurohand.dataset.labels import OBJECTS, PAPER_LABEL_SETS, POSES, object_pose_class
-from neurohand.layout import AXES, FINGERTIP_RATE_HZ, FINGERTIPS, SKIN_CELL_IDS, SKIN_RATE_HZ
+from neurohand.layout import (
+    AXES,
+    FINGERTIP_RATE_HZ,
+    FINGERTIPS,
+    SKIN_CELL_IDS,
+    SKIN_RATE_HZ,
+    SKIN_STREAM_CHANNELS,
+    SKIN_STREAM_UNITS,
+)  # fmt: skip
 
 from .generate import generate
 from .objects import FINGERS, OBJECT_TABLE, pose_geometry
@@ -271,7 +279,7 @@ def make_trial(spec):
         rows_v.append(values[keep])
         rows_src.append(np.full(len(keep), cell))
     order = np.argsort(np.concatenate(rows_t), kind="stable")
-    skin_channels = ["force0", "force1", "force2", "acc_x", "acc_y", "acc_z", "temp0", "temp1"]
+    skin_channels = list(SKIN_STREAM_CHANNELS)
 
     streams = {
         "fingertip": Stream(t_tip, forces.astype(np.float32), tip_channels, ["N"] * 12,
@@ -280,7 +288,7 @@ def make_trial(spec):
                                    ["count"] * 12, FINGERTIP_RATE_HZ),
         "skin": Stream(np.concatenate(rows_t)[order],
                        np.concatenate(rows_v)[order].astype(np.float32), skin_channels,
-                       ["N"] * 3 + ["g"] * 3 + ["C"] * 2, SKIN_RATE_HZ, event_driven=True,
+                       list(SKIN_STREAM_UNITS), SKIN_RATE_HZ, event_driven=True,
                        source=np.concatenate(rows_src)[order], sources=list(SKIN_CELL_IDS)),
         "stretch": Stream(t_str, str_values.astype(np.float32), str_channels,
                           ["deg", "mm"] * 5, STRETCH_RATE_HZ),

@@ -44,6 +44,18 @@ class SimulatedHand:
         rng = np.random.default_rng(seed)
         return cls([specs[k] for k in rng.choice(len(specs), n_trials)], **kw)
 
+    @classmethod
+    def of(cls, obj, pose, n_trials, seed, **kw):
+        """n_trials grasps of one object, in one pose or in its poses by turns."""
+        specs = trial_specs(n_trials, seed, (obj,))
+        if pose:
+            specs = [s for s in specs if s["pose"] == pose]
+        else:
+            specs = sorted(specs, key=lambda s: s["index"])  # stable: the poses by turns
+        if not specs:
+            raise ValueError("no simulated grasps of %r in pose %r" % (obj, pose))
+        return cls(specs[:n_trials], **kw)
+
     def _locate(self, t):
         """(trial index, time within it): the trial running at t, or the next one (time < 0)
         in a gap, or the last one after the schedule."""

@@ -23,6 +23,10 @@ SKIN_FORCES = 3
 SKIN_ACCELERATIONS = 3
 SKIN_TEMPERATURES = 2
 
+# The "skin" stream of a dataset: one row per cell update, these columns (the layout's order).
+SKIN_STREAM_CHANNELS = ("force0", "force1", "force2", "acc_x", "acc_y", "acc_z", "temp0", "temp1")
+SKIN_STREAM_UNITS = ("N", "N", "N", "g", "g", "g", "C", "C")
+
 FINGERTIP_RATE_HZ = 350.0  # OptoForce DAQ speed code 3 (333 Hz nominal; the paper's 350)
 SKIN_RATE_HZ = 250.0
 

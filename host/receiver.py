@@ -18,7 +18,15 @@ import numpy as np
 import serial
 
 from shared_protocol import frames, messages
-from shared_protocol.constants import ACK_OK, CMD_HELLO, CMD_PING, CMD_START, COMMAND
+from shared_protocol.constants import (
+    ACK_OK,
+    CMD_HELLO,
+    CMD_PING,
+    CMD_RAW,
+    CMD_START,
+    COMMAND,
+    RAW_MISSING,
+)  # fmt: skip
 from shared_protocol.reader import FrameReader
 from shared_protocol.session import SessionDecoder
 
@@ -45,6 +53,17 @@ class SpikeBatch:
 
 
 @dataclass
+class RawBatch:
+    """The samples of one RAW frame: HELLO's raw columns, value = int16 x scale (NaN where
+    the device had no reading)."""
+
+    session: int
+    tick: np.ndarray  # device ticks of the samples
+    values: np.ndarray  # float64 (samples, columns), in the columns' units
+    host_s: np.ndarray | None  # sample times on the host clock, once aligned
+
+
+@dataclass
 class ReceiverStats:
     connects: int = 0
     disconnects: int = 0
@@ -63,6 +82,7 @@ class Receiver:
         record=None,
         on_batch=None,
         ping_interval_s=0.5,
+        on_raw=None,  # given: asks each session for RAW frames and hands them over
         queue_size=4096,
         clock=time.monotonic,
     ):
@@ -75,6 +95,7 @@ class Receiver:
         self.hello = None
         self._record = open(record, "ab") if record else None
         self._delivery = Delivery(on_batch, queue_size)
+        self._on_raw = on_raw
         self._decoder = SessionDecoder(self)
         self._reader = FrameReader(self._decoder.frame)
         self._lock = threading.Lock()  # decoder state vs. stats() from other threads
@@ -151,6 +172,8 @@ class Receiver:
             now = self.clock()
             if self._start_needed.is_set():
                 self._start_needed.clear()
+                if self._on_raw is not None:  # a session starts with RAW off
+                    self.command(CMD_RAW, 1)
                 self.command(CMD_START)
                 next_ping = now
             if not self._hello_since_connect.is_set() and now >= next_hello:
@@ -258,6 +281,20 @@ class Receiver:
             self._arrival,
         )
         self._delivery.put(batch)
+
+    def on_raw(self, session_index, ticks, values):
+        if self._on_raw is None or self.hello is None:
+            return
+        hello = self.hello
+        tick = np.asarray(ticks, dtype=np.int64)
+        scale = np.array([c[2] for c in hello.raw_channels], dtype=np.float64)
+        raw = np.asarray(values, dtype=np.float64).reshape(len(tick), len(scale))
+        out = np.where(raw == RAW_MISSING, np.nan, raw * scale)
+        host = self.alignment.to_host(tick * hello.tick_us) if self.alignment.ready else None
+        try:
+            self._on_raw(RawBatch(session_index, tick, out, host))
+        except Exception:  # a consumer's bug must not stop the reader
+            self._delivery.callback_errors += 1
 
     # --- to consumers --------------------------------------------------------------------
 

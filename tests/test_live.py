@@ -227,3 +227,42 @@ def test_run_mistakes_are_one_clear_line(argv, message, capsys):
     assert code == 2
     err = capsys.readouterr().err
     assert message in err and "Traceback" not in err
+
+
+def test_record_keeps_a_loadable_dataset_when_killed(tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from neurohand.dataset import open_dataset
+
+    out = tmp_path / "recorded"
+    code = "import sys; from neurohand.cli import main; sys.exit(main(sys.argv[1:]))"
+    proc = subprocess.Popen([sys.executable, "-c", code, "record", "--sim", "--out", str(out),
+                             "--label", "mug:top", "--trials", "5"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)  # fmt: skip
+    try:
+        deadline = time.monotonic() + 90
+        while time.monotonic() < deadline:
+            manifest = out / "manifest.json"
+            if manifest.exists() and len(json.loads(manifest.read_text())["trials"]) >= 1:
+                break
+            time.sleep(0.2)
+        time.sleep(1.0)  # into the next trial: killed with one in progress
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    dataset = open_dataset(out)
+    assert len(dataset) >= 1
+    for k in range(len(dataset)):
+        trial = dataset.load(k)
+        assert trial.labels["object_pose"] == "mug/top"
+        assert set(trial.streams) == {"fingertip", "skin", "stretch"}
+        assert trial.streams["stretch"].channels[:2] == ["thumb.angle", "thumb.stretch"]
+        assert trial.duration_s > 3
+
+
+def test_record_rejects_a_bad_label(tmp_path, capsys):
+    assert main(["record", "--sim", "--out", str(tmp_path / "r"), "--label", "mug/top"]) == 2
+    assert "OBJECT:POSE" in capsys.readouterr().err

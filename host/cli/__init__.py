@@ -18,6 +18,7 @@ from . import (
     material,
     plot,
     receive,
+    record,
     run,
     simulate,
     train,
@@ -26,7 +27,7 @@ from .common import CliError
 
 SUBCOMMANDS = (
     receive, decode, hil, flash, bench, simulate, dataset, import_cmd, plot, material, encode,
-    train, evaluate, export, run, demo,
+    train, evaluate, export, run, demo, record,
 )  # fmt: skip
 
 

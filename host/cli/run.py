@@ -90,6 +90,8 @@ class Printer:
                 i["index"] + 1,
                 i["window_start_s"],
             )
+        if kind == "decision" and i["decision"] is None:
+            return None
         if kind == "decision":
             return "%7.2f s  trial %d: %-28s %.2f (%d output spikes)" % (
                 i["t"],
@@ -97,6 +99,12 @@ class Printer:
                 i["decision"],
                 i["confidence"],
                 i["output_spikes"],
+            )
+        if kind == "final" and i["decision"] is None:
+            return "%7.2f s  trial %d: released%s" % (
+                i["t"],
+                i["index"] + 1,
+                " -> " + i["file"] if i.get("file") else "",
             )
         if kind == "final":
             mark = ""
@@ -133,14 +141,16 @@ class Printer:
         return None
 
 
-def run_live(model, classifier, ports, duration_s, printer, grip=None, stop=None):
-    """A LiveRunner on the given ports for duration_s; returns (runner, trials)."""
+def run_live(model, classifier, ports, duration_s, printer, grip=None, stop=None, taps=()):
+    """A LiveRunner on the given ports for duration_s (or until stop()); taps get every
+    sample (runner.taps); returns (runner, trials)."""
     params = SegmenterParams() if grip is None else SegmenterParams(on=grip[0], off=grip[1])
     try:
         segmenter = Segmenter(params)
     except ValueError as error:
         raise CliError(str(error)) from None
     runner = LiveRunner(model, classifier, segmenter=segmenter, on_event=printer)
+    runner.taps.extend(taps)
     try:
         opened = open_sources(runner, **ports)
     except (PortError, ValueError) as error:

@@ -66,12 +66,28 @@ class _Inbox:
         return items
 
 
+class _NoClassifier:
+    """What a runner without a model (a recorder) classifies with: nothing."""
+
+    channels, bin_ms, bins = [], 40.0, 0
+
+    def reset(self):
+        pass
+
+    def feed(self, counts):
+        pass
+
+    def decision(self):
+        return None, 0.0, 0
+
+
 class LiveRunner:
     def __init__(self, model, classifier, segmenter=None, layout=None, period_s=0.02,
                  margin_s=0.1, history_s=3.0, decision_every_s=0.5, status_every_s=2.0,
                  on_event=None, clock=time.monotonic):  # fmt: skip
         self.layout = layout if layout is not None else Layout()
-        self.live = LiveClassifier(model, classifier)
+        # model None: segment and report, classify nothing (the recorder)
+        self.live = LiveClassifier(model, classifier) if model is not None else _NoClassifier()
         self.segmenter = segmenter or Segmenter()
         self.period_s, self.margin_s, self.history_s = period_s, margin_s, history_s
         self.decision_every_s, self.status_every_s = decision_every_s, status_every_s
@@ -80,7 +96,8 @@ class LiveRunner:
         self.encoder = HandEncoder(self.layout, threads=1)
         self.binner = Binner(self.live.channels, self.live.bin_ms)
         self.binner.register(HOST, self.layout.neuron_names())
-        self.fingertip, self.skin, self.spikes = _Inbox(), _Inbox(), _Inbox()
+        self.fingertip, self.skin, self.spikes, self.raw = _Inbox(), _Inbox(), _Inbox(), _Inbox()
+        self.taps = []  # tap(stream, times, values, source): every sample, on the host clock
         self.sources = {}  # name -> the driver or receiver, for status
         self._lost = set()
         self._hello = None
@@ -106,6 +123,9 @@ class LiveRunner:
 
     def on_batch(self, batch):
         self.spikes.put(batch)
+
+    def on_raw(self, batch):
+        self.raw.put(batch)
 
     # --- the loop ---------------------------------------------------------------------------
 
@@ -137,6 +157,7 @@ class LiveRunner:
         events = self._take_fingertip()
         self._take_skin()
         self._take_spikes()
+        self._take_raw()
         until = now - self.margin_s
         if until > 0:
             spikes = self.encoder.run_until(until)
@@ -158,6 +179,8 @@ class LiveRunner:
         times = np.array([s.host_time_s - self.t0 for s in samples])
         forces = np.array([s.forces.reshape(-1) for s in samples], dtype=np.float64)
         self.encoder.push("fingertip", times, forces)
+        for tap in self.taps:
+            tap("fingertip", times, forces, None)
         events = []
         grip = np.linalg.norm(forces.reshape(len(samples), -1, 3), axis=2).sum(axis=1)
         for t, g in zip(times, grip):
@@ -174,6 +197,8 @@ class LiveRunner:
             times = np.array([s.host_time_s - self.t0 for s in samples])
             values = np.array([np.concatenate([s.forces, s.accel, s.temps]) for s in samples])
             self.encoder.push("cell%d" % cell, times, values)
+            for tap in self.taps:
+                tap("skin", times, values, cell)
 
     def _take_spikes(self):
         receiver = self.sources.get(ESP32)
@@ -186,6 +211,14 @@ class LiveRunner:
                 self.binner.register(ESP32, spindle_names(hello))
             if self._hello is not None:
                 self.binner.add(ESP32, batch.neuron, np.asarray(batch.host_s) - self.t0)
+
+    def _take_raw(self):
+        receiver = self.sources.get(ESP32)
+        for batch in self.raw.take():
+            if batch.host_s is not None and receiver is not None and receiver.hello is not None:
+                for tap in self.taps:
+                    tap("stretch", np.asarray(batch.host_s) - self.t0, batch.values,
+                        receiver.hello)  # fmt: skip
 
     def _keep(self, first, counts):
         self._history.append((first, counts))

@@ -33,7 +33,7 @@ def open_sources(runner, esp32=None, optoforce=None, skin=None):
             opened.append(reader)
             runner.add_source("skin", reader)
         if esp32:
-            receiver = Receiver(esp32, on_batch=runner.on_batch).start()
+            receiver = Receiver(esp32, on_batch=runner.on_batch, on_raw=runner.on_raw).start()
             opened.append(receiver)
             runner.add_source("esp32", receiver)
     except BaseException:

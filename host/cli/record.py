@@ -1,0 +1,76 @@
+"""neurohand record (--sim | --esp32 PORT --optoforce PORT --skin ADDR) --out DIR --label
+OBJECT[:POSE]: record labelled grasps into a dataset folder. Trials are found in the grip as
+`neurohand run` finds them; each is written, with the manifest, the moment it ends, so
+killing the recorder (even with SIGKILL) loses at most the trial in progress. A folder with a
+dataset already in it is added to. --sim grasps the labelled object on the simulated hand."""
+
+from ..layout import FINGERTIP_RATE_HZ
+from ..live.recorder import Recorder, parse_label
+from ..sensors.optoforce import SPEED_333_HZ, rate_hz
+from .common import CliError
+from .run import Printer, run_live
+
+
+def register(subparsers):
+    p = subparsers.add_parser("record", help="record labelled grasps into a dataset",
+                              description=__doc__)  # fmt: skip
+    where = p.add_mutually_exclusive_group(required=True)
+    where.add_argument("--sim", action="store_true", help="the simulated hand, in real time")
+    where.add_argument("--esp32", metavar="PORT", help="the ESP32's serial port")
+    p.add_argument("--optoforce", metavar="PORT", help="the OptoForce DAQ's serial port")
+    p.add_argument("--skin", metavar="ADDR", help="a serial port or udp:HOST:PORT")
+    p.add_argument("--out", required=True, metavar="DIR", help="the dataset folder")
+    p.add_argument("--label", required=True, metavar="OBJECT[:POSE]")
+    p.add_argument("--trials", type=int, help="stop after this many trials (default: Ctrl-C)")
+    p.add_argument("--duration", type=float, help="stop after this many seconds")
+    p.add_argument("--seed", type=int, default=5, help="--sim: which grasps")
+    p.add_argument("--json", action="store_true", help="print events as JSON lines")
+    p.set_defaults(func=run)
+
+
+def run(args):
+    try:
+        labels = parse_label(args.label)
+    except ValueError as error:
+        raise CliError(str(error)) from None
+    if args.trials is not None and args.trials < 1:
+        raise CliError("--trials must be >= 1")
+    tip_rate = FINGERTIP_RATE_HZ if args.sim else rate_hz(SPEED_333_HZ)
+    recorder = Recorder(args.out, args.label, tip_rate)
+    printer = Printer(args.json)
+
+    def on_event(kind, info):
+        recorder.on_event(kind, info)
+        if kind == "final" and recorder.written:
+            info["file"] = recorder.written[-1]
+        printer(kind, info)
+
+    def done():
+        return args.trials is not None and len(recorder.written) >= args.trials
+
+    try:
+        if not args.sim:
+            ports = {"esp32": args.esp32, "optoforce": args.optoforce, "skin": args.skin}
+            run_live(None, None, ports, args.duration, on_event, stop=done,
+                     taps=[recorder.tap])  # fmt: skip
+        else:
+            _record_sim(args, labels, on_event, done, recorder)
+    except OSError as error:
+        raise CliError("cannot write to %s: %s" % (args.out, error.strerror or error)) from None
+    if not args.json:
+        print("%d trials recorded into %s" % (len(recorder.written), args.out))
+    return 0
+
+
+def _record_sim(args, labels, on_event, done, recorder):
+    from hil_sim.live_hand import STRETCH_FULL_MM, SimulatedHand
+    from hil_sim.live_run import SimulatedHandLink
+
+    try:
+        hand = SimulatedHand.of(labels["object"], labels["pose"], args.trials or 3, args.seed)
+    except (ValueError, KeyError) as error:
+        raise CliError("cannot simulate %s: %s" % (args.label, error)) from None
+    recorder.meta["stretch_calibration_mm"] = [0.0, STRETCH_FULL_MM]
+    with SimulatedHandLink(hand, seed=args.seed) as link:
+        duration = args.duration if args.duration is not None else hand.duration_s + 1.0
+        run_live(None, None, link.ports, duration, on_event, stop=done, taps=[recorder.tap])
