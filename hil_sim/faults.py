@@ -8,10 +8,14 @@ SPEC is comma-separated key=value items, keys repeatable where a list makes sens
   nack_sensor=I    sensor I stops answering from 1/3 to 2/3 of the run;
   nack_sensor=I@A-B   ... from A to B s (B empty: to the end); repeatable
   stuck_bus=T      a slave holds SDA low from T s until the firmware clocks it free; repeatable
+  unplug=NAME@T    the live simulated hand only: the emulated "optoforce" DAQ or "skin"
+                   adapter is unplugged at T s (its port vanishes)
 Example: ber=1e-4,drop=1e-3,reset_at=10,nack_sensor=3
 """
 
 from dataclasses import dataclass, field
+
+UNPLUGGABLE = ("optoforce", "skin")
 
 
 @dataclass
@@ -22,6 +26,7 @@ class FaultPlan:
     reset_at: list = field(default_factory=list)
     nack: list = field(default_factory=list)  # [sensor, start_s, end_s]
     stuck: list = field(default_factory=list)
+    unplug: list = field(default_factory=list)  # [name, t_s]
 
     def describe(self):
         return {
@@ -31,6 +36,7 @@ class FaultPlan:
             "reset_at": self.reset_at,
             "nack_sensor": self.nack,
             "stuck_bus": self.stuck,
+            "unplug": self.unplug,
         }
 
 
@@ -67,6 +73,12 @@ def parse_faults(spec, duration, n_sensors=5):
             plan.reset_at.append(_time(key, value, duration))
         elif key == "stuck_bus":
             plan.stuck.append(_time(key, value, duration))
+        elif key == "unplug":
+            name, _, at = value.partition("@")
+            if name not in UNPLUGGABLE or not at:
+                raise ValueError("unplug=%s: expected NAME@T, NAME one of %s"
+                                 % (value, ", ".join(UNPLUGGABLE)))  # fmt: skip
+            plan.unplug.append([name, _time(key, at, duration)])
         elif key == "nack_sensor":
             sensor, _, window = value.partition("@")
             if not sensor.isdigit() or int(sensor) >= n_sensors:
@@ -80,8 +92,8 @@ def parse_faults(spec, duration, n_sensors=5):
             plan.nack.append([int(sensor), t0, t1])
         else:
             raise ValueError(
-                "unknown fault %r (known: ber, drop, host_ber, reset_at, nack_sensor, stuck_bus)"
-                % key
+                "unknown fault %r (known: ber, drop, host_ber, reset_at, nack_sensor, stuck_bus, "
+                "unplug)" % key
             )
     plan.reset_at.sort()
     plan.stuck.sort()

@@ -62,12 +62,15 @@ class SimulatedHandLink:
                 "skin": self.skin.port}  # fmt: skip
 
     def _keep(self):
-        resets = list(self.plan.reset_at)
+        resets = sorted(self.plan.reset_at)
+        unplugs = sorted(self.plan.unplug, key=lambda u: u[1])
         while not self._stop.is_set():
             now = time.monotonic() - self.origin_s
             if resets and now >= resets[0]:
                 resets.pop(0)
                 self.device.reset()
+            while unplugs and now >= unplugs[0][1]:
+                getattr(self, unplugs.pop(0)[0]).unplug()
             self.device.poll()
             time.sleep(0.05)
 

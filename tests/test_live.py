@@ -266,3 +266,20 @@ def test_record_keeps_a_loadable_dataset_when_killed(tmp_path):
 def test_record_rejects_a_bad_label(tmp_path, capsys):
     assert main(["record", "--sim", "--out", str(tmp_path / "r"), "--label", "mug/top"]) == 2
     assert "OBJECT:POSE" in capsys.readouterr().err
+
+
+def test_run_sim_survives_line_errors_a_reset_and_an_unplugged_sensor(tmp_path_factory, capsys):
+    model = _small_model(tmp_path_factory)
+    capsys.readouterr()
+    faults = "ber=3e-5,reset_at=4,unplug=skin@5"
+    assert main(["run", "--sim", "--model", str(model), "--trials", "2", "--json",
+                 "--faults", faults]) == 0  # fmt: skip
+    events = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    lost = [e for e in events if e["event"] == "source-lost"]
+    assert [e["source"] for e in lost] == ["skin"]
+    status = [e for e in events if e["event"] == "status"][-1]
+    assert status["esp32"]["resets"] >= 1 and status["skin"]["lost"]
+    assert status["esp32"]["crc_errors"] + status["esp32"]["frames_lost"] > 0
+    finals = [e for e in events if e["event"] == "final"]
+    assert len(finals) == 2  # both grasps classified, before and after the faults
+    assert status["optoforce"]["received"] > 2000  # the other sources went on
