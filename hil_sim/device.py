@@ -19,9 +19,14 @@ FIRMWARE = ROOT / "firmware"
 TARGET = Path(__file__).resolve().parent / "target"
 RESET_EXIT_CODE = 75  # hil_sim.target.machine.RESET_EXIT_CODE
 REBOOT_S = 0.3  # power-on to main.py on an ESP32 is a few hundred ms
-# How long a stopped firmware gets to exit on its SIGINT before it is killed: its spike log
-# (the HIL's ground truth) is flushed on the way out, which a loaded machine can delay.
-STOP_WAIT_S = 10.0
+STOP_WAIT_S = 2.0  # a stopped firmware exits on its SIGINT (flushing its log) or is killed
+
+
+def _default_sigint():
+    """In the child: SIGINT back to its default. A host started in the background by a shell
+    without job control (nohup cmd &, some CI runners) ignores SIGINT, children inherit that,
+    and the firmware would then never see the power cut that makes it flush its spike log."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 class SimulatedDevice:
@@ -51,7 +56,7 @@ class SimulatedDevice:
         self._stderr = open(self.workdir / ("stderr-%d.txt" % self.boots), "wb")
         self.process = subprocess.Popen(
             self._command(), cwd=self.workdir, env=env, stdin=subprocess.DEVNULL,
-            stdout=self._stderr, stderr=subprocess.STDOUT,
+            stdout=self._stderr, stderr=subprocess.STDOUT, preexec_fn=_default_sigint,
         )  # fmt: skip
         self.boots += 1
 
