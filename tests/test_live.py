@@ -283,3 +283,15 @@ def test_run_sim_survives_line_errors_a_reset_and_an_unplugged_sensor(tmp_path_f
     finals = [e for e in events if e["event"] == "final"]
     assert len(finals) == 2  # both grasps classified, before and after the faults
     assert status["optoforce"]["received"] > 2000  # the other sources went on
+
+
+def test_demo_end_to_end_small(tmp_path, capsys):
+    out = tmp_path / "demo"
+    assert main(["demo", "--out", str(out), "--train-per-pose", "2", "--epochs", "1",
+                 "--trials", "1", "--json"]) == 0  # fmt: skip
+    result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert result["trials"] == 1 and result["grasps_played"] == 1
+    assert 0 <= result["accuracy"] <= 1 and result["median_decision_latency_ms"] > 0
+    assert result["elapsed_s"] > 0
+    for name in ("report.md", "raster.png", "confusion.png", "model.pt"):
+        assert (out / name).exists(), name

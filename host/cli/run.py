@@ -135,8 +135,8 @@ class Printer:
                             s["resets"],
                             " faulted " + ",".join(s["faulted"]) if s["faulted"] else "",
                         )
-                    parts.append("%s %d%s%s" % (name, s["received"], extra,
-                                                " LOST" if s["lost"] else ""))  # fmt: skip
+                    parts.append("%s %.0f/s%s%s" % (name, s["rate_hz"], extra,
+                                                    " LOST" if s["lost"] else ""))  # fmt: skip
             return "%7.2f s  status: %s" % (i["t"], "; ".join(parts))
         return None
 

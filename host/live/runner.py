@@ -100,6 +100,7 @@ class LiveRunner:
         self.taps = []  # tap(stream, times, values, source): every sample, on the host clock
         self.sources = {}  # name -> the driver or receiver, for status
         self._lost = set()
+        self._last_status = (0.0, {})
         self._hello = None
         self._history = collections.deque()  # (first bin index, counts) blocks
         self._bins_seen = 0
@@ -285,8 +286,11 @@ class LiveRunner:
                "late_spikes": self.binner.late_spikes}  # fmt: skip
         received = {"optoforce": self.fingertip.received, "skin": self.skin.received,
                     ESP32: self.spikes.received}  # fmt: skip
+        last_t, last = self._last_status
         for name, source in self.sources.items():
             entry = {"received": received.get(name, 0), "lost": name in self._lost}
+            # per second since the last status: samples (DAQ, skin) or frames (ESP32)
+            entry["rate_hz"] = (entry["received"] - last.get(name, 0)) / max(now - last_t, 1e-9)
             if name == ESP32:
                 stats = source.stats
                 entry.update(resets=stats.resets, faulted=sorted(stats.faulted),
@@ -296,4 +300,5 @@ class LiveRunner:
             else:
                 entry.update(source.counters())
             out[name] = entry
+        self._last_status = (now, received)
         return out
