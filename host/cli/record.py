@@ -8,17 +8,13 @@ from ..layout import FINGERTIP_RATE_HZ
 from ..live.recorder import Recorder, parse_label
 from ..sensors.optoforce import SPEED_333_HZ, rate_hz
 from .common import CliError
-from .run import Printer, run_live
+from .run import Printer, add_source_arguments, run_live
 
 
 def register(subparsers):
     p = subparsers.add_parser("record", help="record labelled grasps into a dataset",
                               description=__doc__)  # fmt: skip
-    where = p.add_mutually_exclusive_group(required=True)
-    where.add_argument("--sim", action="store_true", help="the simulated hand, in real time")
-    where.add_argument("--esp32", metavar="PORT", help="the ESP32's serial port")
-    p.add_argument("--optoforce", metavar="PORT", help="the OptoForce DAQ's serial port")
-    p.add_argument("--skin", metavar="ADDR", help="a serial port or udp:HOST:PORT")
+    add_source_arguments(p)
     p.add_argument("--out", required=True, metavar="DIR", help="the dataset folder")
     p.add_argument("--label", required=True, metavar="OBJECT[:POSE]")
     p.add_argument("--trials", type=int, help="stop after this many trials (default: Ctrl-C)")

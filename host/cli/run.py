@@ -20,15 +20,7 @@ from .common import CliError
 def register(subparsers):
     p = subparsers.add_parser("run", help="run the hand live (or the simulated hand) with a model",
                               description=__doc__)  # fmt: skip
-    where = p.add_mutually_exclusive_group(required=True)
-    where.add_argument("--sim", action="store_true", help="the simulated hand, in real time")
-    where.add_argument("--esp32", metavar="PORT", help="the ESP32's serial port")
-    p.add_argument("--optoforce", metavar="PORT", help="the OptoForce DAQ's serial port")
-    p.add_argument(
-        "--skin",
-        metavar="ADDR",
-        help="the skin adapter: a serial port or udp:HOST:PORT to listen on",
-    )
+    add_source_arguments(p)
     p.add_argument("--model", required=True, metavar="MODEL", help="a spiking model file")
     p.add_argument(
         "--duration",
@@ -49,6 +41,19 @@ def register(subparsers):
     )
     p.add_argument("--json", action="store_true", help="print events as JSON lines")
     p.set_defaults(func=run)
+
+
+def add_source_arguments(p):
+    """--sim or the hand's ports: what run and record share."""
+    where = p.add_mutually_exclusive_group(required=True)
+    where.add_argument("--sim", action="store_true", help="the simulated hand, in real time")
+    where.add_argument("--esp32", metavar="PORT", help="the ESP32's serial port")
+    p.add_argument("--optoforce", metavar="PORT", help="the OptoForce DAQ's serial port")
+    p.add_argument(
+        "--skin",
+        metavar="ADDR",
+        help="the skin adapter: a serial port or udp:HOST:PORT to listen on",
+    )
 
 
 def load_live_model(path):
