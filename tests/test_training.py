@@ -335,3 +335,13 @@ def test_bench_snn_json(capsys):
         assert result[key] > 0
     if result["snntorch_sample_steps_per_s"] is not None:
         assert result["speedup_vs_snntorch"] > 0
+
+
+def test_a_file_that_is_not_a_spike_tensor_and_a_single_class(tmp_path, capsys):
+    text = tmp_path / "notes.txt"
+    text.write_text("hello")
+    assert main(["train", "--data", str(text), "--out", str(tmp_path / "m.pt")]) == 2
+    assert "not a spike-tensor file" in capsys.readouterr().err
+    X, y = _separable()
+    with pytest.raises(ValueError, match="at least two classes"):
+        Classifier("snn").fit(X, np.zeros_like(y))

@@ -13,8 +13,13 @@ from ..training.data import TASKS
 from ..training.evaluate import evaluate
 from ..training.networks import MODEL_KINDS
 from ..training.report import write_report
-from .common import CliError
-from .train import DEFAULT_BIN_MS, add_training_arguments, check_training_arguments, open_source
+from .common import CliError, LazyBar
+from .train import (
+    DEFAULT_BIN_MS,
+    add_training_arguments,
+    check_training_arguments,
+    open_source,
+)  # fmt: skip
 
 
 def _list(choices):
@@ -63,10 +68,10 @@ def run(args):
         else DEFAULT_BIN_MS  # fmt: skip
     options = {"epochs": args.epochs, "learning_rate": args.lr, "batch_size": args.batch_size,
                "patience": args.patience, "bin_ms": bin_ms, "device": args.device}  # fmt: skip
-    bar = tqdm(desc="runs", unit="run", disable=not progress)
+    bar = LazyBar(progress, desc="runs", unit="run")
 
     def on_run(done, total, result):
-        bar.total = total
+        bar.kw["total"] = total
         bar.update(1)
         tqdm.write("%s %s %s repeat %d: accuracy %.4f (%d epochs, %.0f s)" % (
             result["model"], result["task"], result["sensors"], result["repeat"],

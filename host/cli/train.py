@@ -10,7 +10,7 @@ from ..training import modelfile
 from ..training.data import TASKS, Source
 from ..training.estimator import DEFAULT_EPOCHS, DEFAULT_LEARNING_RATE, DEFAULT_PATIENCE, Classifier
 from ..training.networks import MODEL_KINDS
-from .common import CliError, print_json
+from .common import CliError, LazyBar, print_json
 
 
 def add_training_arguments(p):
@@ -67,7 +67,7 @@ def check_training_arguments(args):
 
 
 def open_source(args, progress):
-    bar = tqdm(desc="encoding", unit="trial", disable=not progress, leave=False)
+    bar = LazyBar(progress, desc="encoding", unit="trial", leave=False)
     try:
         return Source(args.data, progress=bar.update)
     except DatasetError as error:

@@ -94,6 +94,11 @@ def _fail(path, message):
 def load_spikes(path):
     """Read a spike-tensor file; DatasetError naming the file for anything malformed."""
     try:
+        if not zipfile.is_zipfile(path):
+            _fail(path, "not a spike-tensor file (an .npz archive from neurohand encode)")
+    except FileNotFoundError:
+        _fail(path, "no such file")
+    try:
         with np.load(path, allow_pickle=False) as npz:
             arrays = {name: npz[name] for name in npz.files}
     except FileNotFoundError:

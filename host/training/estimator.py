@@ -68,6 +68,8 @@ class Classifier:
         y = np.asarray(y, dtype=np.int64)
         if X.ndim != 3 or len(X) != len(y):
             raise ValueError("X must be (samples, ., .) with one label per sample")
+        if len(np.unique(y)) < 2:
+            raise ValueError("training needs samples of at least two classes")
         self.n_classes_ = int(n_classes if n_classes is not None else y.max() + 1)
         self.settings_ = networks.settings_for(self.model, self.settings)
         rate = self.learning_rate or DEFAULT_LEARNING_RATE[self.model]
