@@ -23,7 +23,7 @@ from ..training import modelfile
 from ..training.data import Source
 from ..training.estimator import Classifier
 from .common import CliError
-from .run import Printer, run_live
+from .run import Printer, run_live, sim_truth
 
 TASK = "object"
 BIN_MS = 40.0
@@ -86,8 +86,6 @@ def run(args):
     from hil_sim.live_hand import SimulatedHand
     from hil_sim.live_run import SimulatedHandLink
 
-    from .run import _truth
-
     started = time.monotonic()
     out = Path(args.out)
     try:
@@ -102,7 +100,7 @@ def run(args):
         "playing %d fresh grasps live (%.0f s, real time) ..." % (args.trials, hand.duration_s),
     )
     with SimulatedHandLink(hand, seed=args.seed) as link:
-        printer = Printer(False, truth=_truth(hand, link, model),
+        printer = Printer(False, truth=sim_truth(hand, link, model),
                           out=sys.stderr if args.json else sys.stdout)  # fmt: skip
         runner, trials = run_live(model, classifier, link.ports, hand.duration_s + 2.0, printer)
     result = _result(trials, len(hand.schedule), time.monotonic() - started)

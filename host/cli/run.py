@@ -190,14 +190,14 @@ def run(args):
     except ValueError as error:
         raise CliError(str(error)) from None
     with link:
-        printer = Printer(args.json, truth=_truth(hand, link, model))
+        printer = Printer(args.json, truth=sim_truth(hand, link, model))
         duration = args.duration if args.duration is not None else hand.duration_s + 1.0
         runner, trials = run_live(model, classifier, link.ports, duration, printer, grip)
     _summary(trials, args.json)
     return 0
 
 
-def _truth(hand, link, model):
+def sim_truth(hand, link, model):
     """info -> the true class name of the scheduled grasp at the trial's onset."""
     key = "object_pose" if model["task"] == "object-pose" else "object"
 
