@@ -33,6 +33,14 @@ class SimulatedHandLink:
         self._stop = threading.Event()
 
     def __enter__(self):
+        try:
+            return self._start()
+        except BaseException:
+            self.__exit__()  # whatever had started stops; the work folder goes
+            raise
+
+    def _start(self):
+        self.line = self.device = self.optoforce = self.skin = self._keeper = None
         self._tmp = tempfile.TemporaryDirectory(prefix="neurohand-live-")
         work = Path(self._tmp.name)
         self.line = SerialLine(self.baud, self.plan.ber, self.plan.drop, self.plan.host_ber,
@@ -76,9 +84,11 @@ class SimulatedHandLink:
 
     def __exit__(self, *exc):
         self._stop.set()
-        self._keeper.join(timeout=2)
-        for part in (self.optoforce, self.skin):
-            part.stop()
-        self.device.stop()
-        self.line.close()
+        if self._keeper is not None:
+            self._keeper.join(timeout=2)
+        for part in (self.optoforce, self.skin, self.device):
+            if part is not None:
+                part.stop()
+        if self.line is not None:
+            self.line.close()
         self._tmp.cleanup()

@@ -8,6 +8,7 @@ import pytest
 import torch
 
 from neurohand.cli import main
+from neurohand.dataset import DatasetError
 from neurohand.encoders.trial import bin_spikes
 from neurohand.live.binner import Binner
 from neurohand.live.decision import LiveClassifier
@@ -295,3 +296,29 @@ def test_demo_end_to_end_small(tmp_path, capsys):
     assert result["elapsed_s"] > 0
     for name in ("report.md", "raster.png", "confusion.png", "model.pt"):
         assert (out / name).exists(), name
+
+
+def test_recorder_skips_stopped_trials_and_adds_late_streams(tmp_path):
+    from neurohand.dataset import open_dataset
+    from neurohand.live.recorder import Recorder, check_output
+
+    out = tmp_path / "rec"
+    rec = Recorder(out, "mug:top", 350.0)
+    t = np.arange(0, 2, 1 / 350)
+    rec.tap("fingertip", t, np.zeros((len(t), 12)), None)
+    rec.on_event("start", {"window_start_s": 0.0})
+    rec.on_event("final", {"release_s": 1.5})  # trial 1: the fingertips only
+    cells = np.arange(2, 4, 0.01)
+    rec.tap("fingertip", t + 2, np.zeros((len(t), 12)), None)
+    rec.tap("skin", cells, np.zeros((len(cells), 8)), 3)
+    rec.on_event("start", {"window_start_s": 2.0})
+    rec.on_event("final", {"release_s": 3.5})  # trial 2: the skin too
+    rec.on_event("start", {"window_start_s": 3.6})
+    rec.on_event("final", {"release_s": 3.9, "stopped": True})  # cut off: not a trial
+    dataset = open_dataset(out)
+    assert len(dataset) == 2 and set(dataset.load(1).streams) == {"fingertip", "skin"}
+    (tmp_path / "other").mkdir()
+    (tmp_path / "other" / "x.txt").write_text("not a dataset")
+    with pytest.raises(DatasetError, match="holds no dataset"):
+        check_output(tmp_path / "other")
+    check_output(out)  # a dataset: recorded into further

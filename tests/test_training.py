@@ -345,3 +345,36 @@ def test_a_file_that_is_not_a_spike_tensor_and_a_single_class(tmp_path, capsys):
     X, y = _separable()
     with pytest.raises(ValueError, match="at least two classes"):
         Classifier("snn").fit(X, np.zeros_like(y))
+
+
+def test_outputs_are_checked_before_any_work(tmp_path, capsys):
+    missing = tmp_path / "nowhere" / "m.pt"
+    assert main(["train", "--data", str(tmp_path), "--out", str(missing)]) == 2
+    assert "no folder" in capsys.readouterr().err
+    assert main(["train", "--data", str(tmp_path / "typo"), "--out", str(tmp_path / "m.pt")]) == 2
+    assert "no such file or dataset folder" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("meta, message", [
+    ([1, 2], "JSON object"),
+    ({"bin_ms": "fast"}, "bin_ms"),
+    ({"label_sets": ["a"]}, "label_sets"),
+])  # fmt: skip
+def test_malformed_spike_tensor_meta_is_a_clear_error(tensor, tmp_path, meta, message):
+    path = tmp_path / "s.npz"
+    save_spikes(path, tensor)
+    with np.load(path) as npz:
+        arrays = {k: npz[k] for k in npz.files}
+    base = json.loads(bytes(arrays["meta"]).decode())
+    new = meta if isinstance(meta, list) else dict(base, **meta)
+    arrays["meta"] = np.frombuffer(json.dumps(new).encode(), dtype=np.uint8)
+    np.savez(path, **arrays)
+    with pytest.raises(DatasetError, match=message):
+        load_spikes(path)
+
+
+@pytest.mark.parametrize("argv", [["bench", "snn", "--repeats", "0"],
+                                  ["bench", "live", "--seconds", "0.01"]])  # fmt: skip
+def test_bench_options_out_of_range(argv, capsys):
+    assert main(argv) == 2
+    assert "must" in capsys.readouterr().err

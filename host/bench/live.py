@@ -50,6 +50,10 @@ class _Network:
 
 
 def run(args):
+    if not (args.seconds > 0 and args.chunk_ms > 0 and args.bin_ms > 0):
+        raise ValueError("--seconds, --chunk-ms and --bin-ms must be > 0")
+    if args.seconds * 1000 < args.bin_ms:
+        raise ValueError("--seconds must hold at least one bin (%g ms)" % args.bin_ms)
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:

@@ -82,6 +82,9 @@ def _step(forward, parameters, x, y, loss):
 
 
 def run(args):
+    for name in ("batch", "steps", "inputs", "classes", "repeats"):
+        if getattr(args, name) < 1:
+            raise ValueError("--%s must be >= 1" % name)
     torch.manual_seed(args.seed)
     x = (torch.rand(args.batch, args.inputs, args.steps) < args.rate).float()
     y = torch.randint(0, args.classes, (args.batch,))

@@ -1,7 +1,7 @@
 """neurohand bench ...: benchmarks that report ratios measured side by side in one run."""
 
 from ..bench import encoders, firmware, live, protocol, snn
-from .common import print_json
+from .common import CliError, print_json
 
 BENCHMARKS = (protocol, firmware, encoders, snn, live)
 
@@ -18,7 +18,10 @@ def register(subparsers):
 
 def _runner(module):
     def run(args):
-        result = module.run(args)
+        try:
+            result = module.run(args)
+        except ValueError as error:  # an option out of range
+            raise CliError(str(error)) from None
         if args.json:
             print_json(result)
         else:

@@ -2,6 +2,7 @@
 
 import json
 import sys
+from pathlib import Path
 
 from tqdm import tqdm
 
@@ -13,6 +14,22 @@ class CliError(Exception):
 def print_json(obj):
     json.dump(obj, sys.stdout, indent=2, sort_keys=False)
     sys.stdout.write("\n")
+
+
+def output_path(path, create_folder=False):
+    """Check, before any work, that `path` can be written: its folder exists (or, with
+    create_folder, is made) and it is not a folder itself. CliError otherwise."""
+    folder = Path(path).resolve().parent
+    if create_folder:
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+        except OSError as error:
+            raise CliError("cannot create %s: %s" % (folder, error.strerror)) from None
+    if not folder.is_dir():
+        raise CliError("cannot write %s: no folder %s" % (path, folder))
+    if Path(path).is_dir():
+        raise CliError("cannot write %s: it is a folder" % path)
+    return path
 
 
 class LazyBar:

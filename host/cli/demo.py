@@ -13,12 +13,14 @@
 
 import argparse
 import json
+import shutil
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
+from ..dataset import DatasetError, open_dataset
 from ..training import modelfile
 from ..training.data import Source
 from ..training.estimator import Classifier
@@ -58,9 +60,16 @@ def _say(args, text):
 def _simulate(args, folder):
     from hil_sim import grasp
 
-    if (folder / "manifest.json").exists():
-        _say(args, "training set: %s (already there)" % folder)
-        return
+    expected = 42 * args.train_per_pose
+    if folder.exists():
+        try:
+            complete = len(open_dataset(folder)) == expected
+        except DatasetError:
+            complete = False
+        if complete:
+            _say(args, "training set: %s (already there)" % folder)
+            return
+        shutil.rmtree(folder)  # the demo's own folder, left incomplete by an interrupted run
     _say(args, "simulating %d training grasps into %s ..." % (42 * args.train_per_pose, folder))
     grasp.simulate(argparse.Namespace(out=str(folder), objects=None, seed=args.seed,
                                       trials_per_pose=args.train_per_pose, workers=None,
@@ -86,14 +95,20 @@ def run(args):
     from hil_sim.live_hand import SimulatedHand
     from hil_sim.live_run import SimulatedHandLink
 
+    from .. import micropython_port
+
+    if micropython_port.find_micropython() is None:
+        raise CliError("micropython not found: " + micropython_port.INSTALL_HINT)
+
     started = time.monotonic()
     out = Path(args.out)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as error:
         raise CliError("cannot create %s: %s" % (out, error.strerror)) from None
-    _simulate(args, out / "train")
-    model, classifier = _train(args, out / "train", out / "model.pt")
+    train = out / ("train-%d-seed%d" % (args.train_per_pose, args.seed))
+    _simulate(args, train)
+    model, classifier = _train(args, train, out / "model.pt")
     hand = SimulatedHand.random(args.trials, args.seed + 1000)
     _say(
         args,
@@ -108,9 +123,10 @@ def run(args):
     if args.json:
         print(json.dumps(result))
     else:
-        print("accuracy %.3f over %d trials (%d grasps played), median latency %.0f ms, %.0f s"
+        latency = result["median_decision_latency_ms"]
+        print("accuracy %.3f over %d trials (%d grasps played), median latency %s ms, %.0f s"
               % (result["accuracy"], result["trials"], result["grasps_played"],
-                 result["median_decision_latency_ms"], result["elapsed_s"]))  # fmt: skip
+                 "-" if latency is None else "%.0f" % latency, result["elapsed_s"]))  # fmt: skip
         print("report: %s" % (out / "report.md"))
     return 0
 

@@ -6,7 +6,7 @@ from tqdm import tqdm
 
 from ..dataset import DatasetError, open_dataset
 from ..dataset.spikes import describe, encode_dataset, save_spikes
-from .common import CliError, print_json
+from .common import CliError, output_path, print_json
 
 
 def register(subparsers):
@@ -26,6 +26,7 @@ def run(args):
         raise CliError("--bin-ms must be > 0")
     if args.workers is not None and args.workers < 1:
         raise CliError("--workers must be >= 1")
+    output_path(args.out)
     try:
         dataset = open_dataset(args.data)
         with tqdm(total=len(dataset), desc="encoding", unit="trial",

@@ -13,7 +13,7 @@ from ..training.data import TASKS
 from ..training.evaluate import evaluate
 from ..training.networks import MODEL_KINDS
 from ..training.report import write_report
-from .common import CliError, LazyBar
+from .common import CliError, LazyBar, output_path
 from .train import (
     DEFAULT_BIN_MS,
     add_training_arguments,
@@ -62,6 +62,9 @@ def run(args):
     check_training_arguments(args)
     if args.repeats < 1 or not 0 < args.split < 1:
         raise CliError("--repeats must be >= 1 and --split in (0, 1)")
+    for path in (args.json, args.report):
+        if path and path != "-":
+            output_path(path, create_folder=True)  # now, not after an hour of training
     progress = not args.no_progress
     source = open_source(args, progress)
     bin_ms = args.bin_ms if args.bin_ms is not None or source.tensor is not None \

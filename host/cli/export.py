@@ -3,7 +3,7 @@ nodes; see neurohand.snn.nir_export for the time-step convention and the delays)
 
 from ..snn.nir_export import SNNTORCH_DT, export_nir
 from ..training import modelfile
-from .common import CliError
+from .common import CliError, output_path
 
 
 def register(subparsers):
@@ -45,6 +45,7 @@ def run(args):
         dt = model["inputs"]["bin_ms"] / 1000.0
     if not dt > 0:
         raise CliError("--dt must be > 0")
+    output_path(args.nir)
     try:
         export_nir(classifier.network_, args.nir, dt=dt, delays=args.delays)
     except RuntimeError as error:

@@ -4,11 +4,12 @@ OBJECT[:POSE]: record labelled grasps into a dataset folder. Trials are found in
 killing the recorder (even with SIGKILL) loses at most the trial in progress. A folder with a
 dataset already in it is added to. --sim grasps the labelled object on the simulated hand."""
 
+from ..dataset import DatasetError
 from ..layout import FINGERTIP_RATE_HZ
-from ..live.recorder import Recorder, parse_label
+from ..live.recorder import Recorder, check_output, parse_label
 from ..sensors.optoforce import SPEED_333_HZ, rate_hz
 from .common import CliError
-from .run import Printer, add_source_arguments, run_live
+from .run import Printer, add_source_arguments, check_sources, run_live
 
 
 def register(subparsers):
@@ -31,6 +32,11 @@ def run(args):
         raise CliError(str(error)) from None
     if args.trials is not None and args.trials < 1:
         raise CliError("--trials must be >= 1")
+    check_sources(args)
+    try:
+        check_output(args.out)
+    except DatasetError as error:
+        raise CliError(str(error)) from None
     tip_rate = FINGERTIP_RATE_HZ if args.sim else rate_hz(SPEED_333_HZ)
     recorder = Recorder(args.out, args.label, tip_rate)
     printer = Printer(args.json)

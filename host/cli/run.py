@@ -7,6 +7,7 @@ emulated DAQ and skin. A status line every 2 s shows each source; a source that 
 reported and the others go on. Ctrl-C ends it with a summary."""
 
 import json
+import os
 import sys
 
 from ..live.runner import LiveRunner
@@ -54,6 +55,21 @@ def add_source_arguments(p):
         metavar="ADDR",
         help="the skin adapter: a serial port or udp:HOST:PORT to listen on",
     )
+
+
+def check_sources(args):
+    """Before anything starts: the simulated hand needs the MicroPython unix port; the real
+    one needs the DAQ (trials are found in the fingertip grip) and existing port paths."""
+    from .. import micropython_port
+
+    if args.sim:
+        if micropython_port.find_micropython() is None:
+            raise CliError("micropython not found: " + micropython_port.INSTALL_HINT)
+        return
+    if not args.optoforce:
+        raise CliError("--optoforce is needed: trials are found in the fingertips' grip")
+    if args.esp32.startswith("/") and not os.path.exists(args.esp32):
+        raise CliError("no ESP32 port %s (is the board plugged in?)" % args.esp32)
 
 
 def load_live_model(path):
@@ -155,6 +171,9 @@ def run_live(model, classifier, ports, duration_s, printer, grip=None, stop=None
     except ValueError as error:
         raise CliError(str(error)) from None
     runner = LiveRunner(model, classifier, segmenter=segmenter, on_event=printer)
+    if runner.unknown_channels:
+        raise CliError("the model's inputs %s are not this hand's neurons"
+                       % ", ".join(runner.unknown_channels[:4]))  # fmt: skip
     runner.taps.extend(taps)
     try:
         opened = open_sources(runner, **ports)
@@ -172,6 +191,7 @@ def run_live(model, classifier, ports, duration_s, printer, grip=None, stop=None
 
 def run(args):
     model, classifier = load_live_model(args.model)
+    check_sources(args)
     grip = (args.grip_on, args.grip_off)
     if not args.sim:
         ports = {"esp32": args.esp32, "optoforce": args.optoforce, "skin": args.skin}

@@ -10,7 +10,7 @@ from ..training import modelfile
 from ..training.data import TASKS, Source
 from ..training.estimator import DEFAULT_EPOCHS, DEFAULT_LEARNING_RATE, DEFAULT_PATIENCE, Classifier
 from ..training.networks import MODEL_KINDS
-from .common import CliError, LazyBar, print_json
+from .common import CliError, LazyBar, output_path, print_json
 
 
 def add_training_arguments(p):
@@ -97,6 +97,7 @@ DEFAULT_BIN_MS = 40.0
 
 def run(args):
     check_training_arguments(args)
+    output_path(args.out)
     if not 0 <= args.val_fraction < 1:
         raise CliError("--val-fraction must be in [0, 1)")
     progress = not args.no_progress
@@ -128,7 +129,7 @@ def run(args):
     except ValueError as error:
         raise CliError(str(error)) from None
     except OSError as error:
-        raise CliError("cannot write %s: %s" % (args.out, error.strerror or error)) from None
+        raise CliError(str(error)) from None
     finally:
         bar.close()
     summary = {

@@ -82,9 +82,14 @@ def save_spikes(path, tensor):
     for kind, ids in tensor.labels.items():
         arrays["labels." + kind] = np.asarray(ids, dtype=np.int64)
     tmp = path + ".tmp"
-    with open(tmp, "wb") as f:
-        np.savez_compressed(f, **arrays)
-    os.replace(tmp, path)
+    try:
+        with open(tmp, "wb") as f:
+            np.savez_compressed(f, **arrays)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+        raise
 
 
 def _fail(path, message):
@@ -93,11 +98,10 @@ def _fail(path, message):
 
 def load_spikes(path):
     """Read a spike-tensor file; DatasetError naming the file for anything malformed."""
-    try:
-        if not zipfile.is_zipfile(path):
-            _fail(path, "not a spike-tensor file (an .npz archive from neurohand encode)")
-    except FileNotFoundError:
-        _fail(path, "no such file")
+    if not os.path.exists(path):
+        _fail(path, "no such file or dataset folder")
+    if not zipfile.is_zipfile(path):
+        _fail(path, "not a spike-tensor file (an .npz archive from neurohand encode)")
     try:
         with np.load(path, allow_pickle=False) as npz:
             arrays = {name: npz[name] for name in npz.files}
@@ -109,6 +113,8 @@ def load_spikes(path):
         meta = json.loads(bytes(arrays["meta"]).decode())
     except (KeyError, ValueError, UnicodeDecodeError):
         _fail(path, "no readable meta")
+    if not isinstance(meta, dict):
+        _fail(path, "the meta must be a JSON object")
     if meta.get("format") != SPIKES_FORMAT or meta.get("version") != SPIKES_VERSION:
         _fail(path, "not a %s version %d file" % (SPIKES_FORMAT, SPIKES_VERSION))
     spikes, lengths = arrays.get("spikes"), arrays.get("lengths")
@@ -122,14 +128,20 @@ def load_spikes(path):
             or len(groups) != c:  # fmt: skip
         _fail(path, "the meta must name the %d channels and their groups" % c)
     label_sets = meta.get("label_sets") or {}
+    if not isinstance(label_sets, dict) or not all(
+        isinstance(v, list) for v in label_sets.values()
+    ):
+        _fail(path, "label_sets must map each kind to a list of names")
     labels = {}
     for kind, names in label_sets.items():
         ids = arrays.get("labels." + kind)
-        if ids is None or ids.shape != (n,) or (ids < -1).any() or (ids >= len(names)).any():
+        if ids is None or ids.shape != (n,) or ids.dtype.kind not in "iu" or (ids < -1).any() \
+                or (ids >= len(names)).any():  # fmt: skip
             _fail(path, "labels.%s must be (samples,) indices into its label set" % kind)
         labels[kind] = ids.astype(np.int64)
-    if not float(meta.get("bin_ms", 0)) > 0:
-        _fail(path, "bin_ms must be > 0")
+    bin_ms = meta.get("bin_ms")
+    if isinstance(bin_ms, bool) or not isinstance(bin_ms, (int, float)) or not bin_ms > 0:
+        _fail(path, "bin_ms must be a number > 0")
     known = ("format", "version", "bin_ms", "channels", "groups", "label_sets")
     free = {k: v for k, v in meta.items() if k not in known}
     return SpikeTensor(spikes, lengths.astype(np.int64), float(meta["bin_ms"]), channels,
@@ -159,11 +171,14 @@ def encode_dataset(dataset, bin_ms=20.0, workers=None, seed=0, progress=None):
             if progress:
                 progress(1)
     else:
-        with ProcessPoolExecutor(workers) as pool:
+        pool = ProcessPoolExecutor(workers)
+        try:
             for result in pool.map(_encode_one, jobs, chunksize=8):
                 results.append(result)
                 if progress:
                     progress(1)
+        finally:  # a failed trial ends the encoding now, not after every other trial
+            pool.shutdown(cancel_futures=True)
     lengths = np.array([int(np.ceil(d * 1000.0 / bin_ms - 1e-9)) for _, _, d in results])
     n_bins = int(lengths.max()) if len(lengths) else 0
     spikes = np.zeros((len(results), len(names), n_bins), dtype=np.uint8)

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..dataset import Stream, Trial
+from ..dataset import DatasetError, Stream, Trial
 from ..dataset.labels import PAPER_LABEL_SETS
 from ..dataset.manifest import MANIFEST, DatasetWriter, open_dataset
 from ..layout import SKIN_RATE_HZ, SKIN_STREAM_CHANNELS, SKIN_STREAM_UNITS, Layout
@@ -30,6 +30,16 @@ def parse_label(text):
         raise ValueError("a label is OBJECT or OBJECT:POSE, not %r" % text)
     return {"object": obj, "pose": pose or None,
             "object_pose": "%s/%s" % (obj, pose) if pose else None, "material": None}  # fmt: skip
+
+
+def check_output(out):
+    """The folder to record into: new, empty, or holding a dataset (DatasetError if it holds
+    something else)."""
+    out = Path(out)
+    if (out / MANIFEST).exists():
+        open_dataset(out)
+    elif out.exists() and (not out.is_dir() or any(out.iterdir())):
+        raise DatasetError("%s exists and holds no dataset: give a new or empty folder" % out)
 
 
 class Recorder:
@@ -80,7 +90,8 @@ class Recorder:
         elif kind == "cancel":
             self._window = None
         elif kind == "final" and self._window is not None:
-            self._write(self._window, info["release_s"] + self.tail_s)
+            if not info.get("stopped"):  # a grasp cut off by the end of the run is not a trial
+                self._write(self._window, info["release_s"] + self.tail_s)
             self._window = None
 
     def _cut(self, stream, start, end):
@@ -121,11 +132,7 @@ class Recorder:
         self.writer = DatasetWriter(self.out, "recorded grasps", label_sets, streams,
                                     {"name": "neurohand record"}, checkpoint=1)  # fmt: skip
         if (self.out / MANIFEST).exists():  # add to the dataset already there
-            existing = open_dataset(self.out).manifest
-            self.writer.manifest = existing
-            self.writer.manifest["streams"].update(
-                {k: v for k, v in streams.items() if k not in existing["streams"]}
-            )
+            self.writer.manifest = open_dataset(self.out).manifest
 
     def _write(self, start, end):
         trial = self._trial(start, end)
@@ -133,6 +140,9 @@ class Recorder:
             return
         if self.writer is None:
             self._open_writer(trial)
+        described = self.writer.manifest["streams"]
+        for name, stream in trial.streams.items():  # a stream the first trials lacked
+            described.setdefault(name, stream.describe())
         sets = self.writer.manifest["label_sets"]
         for kind, name in trial.labels.items():
             if name is not None and name not in sets.setdefault(kind, []):

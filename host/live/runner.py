@@ -96,6 +96,9 @@ class LiveRunner:
         self.encoder = HandEncoder(self.layout, threads=1)
         self.binner = Binner(self.live.channels, self.live.bin_ms)
         self.binner.register(HOST, self.layout.neuron_names())
+        # model inputs that neither this hand's encoders nor the ESP32's afferents provide
+        self.unknown_channels = [c for c in self.binner.missing_channels()
+                                 if not c.startswith("stretch")]  # fmt: skip
         self.fingertip, self.skin, self.spikes, self.raw = _Inbox(), _Inbox(), _Inbox(), _Inbox()
         self.taps = []  # tap(stream, times, values, source): every sample, on the host clock
         self.sources = {}  # name -> the driver or receiver, for status

@@ -116,7 +116,10 @@ class Source:
         channels = t.channel_indices(sensors)
         keep = ids >= 0
         X = t.spikes[keep][:, channels].astype(np.float32)
-        spec = {"input": "spikes", "sensors": sensors, "bin_ms": t.bin_ms, "bins": X.shape[2]}
+        # "spikes": this hand's encoders on a dataset folder (what live input gives);
+        # "spike-tensor": a file's channels, whatever encoded them
+        kind = "spikes" if self.tensor is None else "spike-tensor"
+        spec = {"input": kind, "sensors": sensors, "bin_ms": t.bin_ms, "bins": X.shape[2]}
         return Inputs(X, ids[keep], names, [t.channels[k] for k in channels], spec)
 
     def raw(self, task, sensors="all"):

@@ -73,6 +73,7 @@ class Classifier:
         self.n_classes_ = int(n_classes if n_classes is not None else y.max() + 1)
         self.settings_ = networks.settings_for(self.model, self.settings)
         rate = self.learning_rate or DEFAULT_LEARNING_RATE[self.model]
+        self.learning_rate_ = rate
         torch.manual_seed(self.seed)
         X_train, X_val, y_train, y_val = self._split(X, y)
         self.standardizer_ = None

@@ -50,7 +50,7 @@ def to_dict(classifier, classes, task, inputs_spec, channels):
         "training": {
             "epochs_run": len(classifier.history_),
             "best_epoch": getattr(classifier, "best_epoch_", None),
-            "learning_rate": classifier.learning_rate,
+            "learning_rate": classifier.learning_rate_,
             "seed": classifier.seed,
             "history": classifier.history_,
         },
@@ -67,8 +67,13 @@ def save(path, model_dict):
     """Write atomically: a crash while saving leaves the previous file."""
     path = os.fspath(path)
     tmp = path + ".tmp"
-    torch.save(model_dict, tmp)
-    os.replace(tmp, path)
+    try:
+        torch.save(model_dict, tmp)
+        os.replace(tmp, path)
+    except (OSError, RuntimeError) as error:  # torch reports a missing folder as RuntimeError
+        if os.path.exists(tmp):
+            os.remove(tmp)
+        raise OSError("cannot write %s: %s" % (path, error)) from None
 
 
 def load(path):

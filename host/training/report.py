@@ -92,8 +92,11 @@ def write_report(results, path, data_description=""):
         "",
     ]  # fmt: skip
     if results["table1"]:
+        n = {task: next((len(r["classes"]) for r in results["runs"] if r["task"] == task), 0)
+             for task in ("object", "object-pose")}  # fmt: skip
         lines += ["## Table I: accuracy, all sensors", "",
-                  "| model | object (14) | paper | object-pose (37) | paper | s per run |",
+                  "| model | object (%d classes) | paper | object-pose (%d classes) | paper "
+                  "| s per run |" % (n["object"], n["object-pose"]),
                   "|---|---|---|---|---|---|"]  # fmt: skip
         for model, tasks in results["table1"].items():
             cells = []
