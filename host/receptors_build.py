@@ -6,6 +6,7 @@ every multiply and add separate, as numpy computes them, so C and the numpy refe
 the same spikes bit for bit.
 """
 
+import runpy
 from pathlib import Path
 
 from cffi import FFI
@@ -15,7 +16,7 @@ _HERE = Path(__file__).resolve().parent
 CDEF = """
 int64_t nh_izh_run(int32_t n, float *v, float *u, float *current,
                    const float *decay, const float *gain, const float *c, const float *d,
-                   const float *v_peak, float h, float hk004, float hk5, int64_t n_steps,
+                   const float *v_peak, float h, float hk004, float k1, int64_t n_steps,
                    const int64_t *ev_step, const int32_t *ev_first, const int32_t *ev_count,
                    const float *ev_values, int64_t n_events,
                    int64_t *spike_step, int32_t *spike_neuron, int64_t capacity,
@@ -30,7 +31,7 @@ nh_hand *nh_hand_new(int32_t n, int32_t n_sources, const int32_t *first, const i
                      const int32_t *channels, const double *min_interval, const int32_t *kind,
                      const int32_t *column, const double *gain, float *v, float *u,
                      float *current, const float *decay, const float *gain_u, const float *c,
-                     const float *d, const float *v_peak, float h, float hk004, float hk5,
+                     const float *d, const float *v_peak, float h, float hk004, float k1,
                      double t0, double dt, double t_max, double sigma2, double i_max,
                      int32_t two_threads_min);
 void nh_hand_free(nh_hand *h);
@@ -47,9 +48,12 @@ void nh_hand_force_portable(int32_t on);
 
 ffibuilder = FFI()
 ffibuilder.cdef(CDEF)
+# exp64.py defines the constants of the thermoreceptors' exp; hand.c gets them from there
+_EXP_CONSTANTS = runpy.run_path(str(_HERE / "encoders" / "exp64.py"))["c_constants"]()
 ffibuilder.set_source(
     "neurohand._receptors",
-    "\n".join((_HERE / "csrc" / name).read_text() for name in ("receptors.c", "hand.c")),
+    _EXP_CONSTANTS
+    + "\n".join((_HERE / "csrc" / name).read_text() for name in ("receptors.c", "hand.c")),
     extra_compile_args=["-O3", "-std=gnu99", "-ffp-contract=off"],
     libraries=["m", "pthread"],
 )

@@ -18,6 +18,7 @@ from neurohand.encoders.differentiator import (
     differentiate_reference,
     steady_state,
 )
+from neurohand.encoders.exp64 import exp64
 from neurohand.encoders.hand import HandEncoder, encode_trial
 from neurohand.encoders.izhikevich import RA, SA, Population, _lib, simulate, simulate_reference
 from neurohand.layout import Layout
@@ -128,12 +129,15 @@ def test_thermoreceptor_bursts_at_the_activation_temperature():
 
 
 DOCUMENTED_RATES = [  # (neuron, gain x input, spikes in 1 s): the table in currents.py
-    (SA, 5 * 1.0, 10), (SA, 5 * 4.0, 39), (SA, 5 * 16.0, 172), (SA, 5 * 0.5, 0),
-    (SA, 12 * 0.5, 12), (SA, 12 * 2.0, 44),
-    (RA, 0.1 * 5, 1), (RA, 0.1 * 10, 9), (RA, 0.1 * 50, 22), (RA, 0.1 * 200, 67),
-    (RA, 0.25 * 10, 14), (RA, 0.25 * 50, 44), (RA, 0.25 * 200, 204),
-    (RA, 0.1 * 2.5, 0), (RA, 0.1 * 25, 14), (RA, 0.1 * 500, 204),
-    (RA, float(currents.thermo_current(25.0)), 17), (RA, 20.0, 67),
+    (SA, 5 * 0.5, 0), (SA, 5 * 1.0, 10), (SA, 5 * 2.0, 21), (SA, 5 * 4.0, 39),
+    (SA, 5 * 8.0, 73), (SA, 5 * 16.0, 172),
+    (SA, 12 * 0.25, 1), (SA, 12 * 0.5, 13), (SA, 12 * 1.0, 25), (SA, 12 * 2.0, 47),
+    (SA, 12 * 4.0, 87),
+    (RA, 0.1 * 5, 1), (RA, 0.1 * 10, 9), (RA, 0.1 * 50, 22), (RA, 0.1 * 200, 63),
+    (RA, 0.25 * 2, 1), (RA, 0.25 * 10, 14), (RA, 0.25 * 50, 43), (RA, 0.25 * 200, 204),
+    (RA, 0.1 * 2.5, 0), (RA, 0.1 * 25, 14), (RA, 0.1 * 100, 33), (RA, 0.1 * 500, 204),
+    (RA, float(currents.thermo_current(25.0)), 17), (RA, float(currents.thermo_current(32.0)), 28),
+    (RA, float(currents.thermo_current(38.0)), 42), (RA, 20.0, 63),
 ]  # fmt: skip
 
 
@@ -307,14 +311,25 @@ def _check_currents(rng):
             assert np.array_equal(c.view(np.uint32), ref.view(np.uint32))
 
 
-def test_thermo_current_uses_the_c_library_exp():
+def test_thermo_current_is_the_documented_tuning_curve():
     t = np.linspace(20, 60, 1001)
     sigma = currents.T_MAX_C - currents.T_A_C
     expected = [
-        20.0 if x >= 52.0 else 20.0 * math.exp(-0.5 * ((52.0 - x) * (52.0 - x)) / sigma**2)
+        20.0 if x >= 52.0 else 20.0 * exp64(-0.5 * ((52.0 - x) * (52.0 - x)) / sigma**2)
         for x in t.tolist()
     ]
     assert np.array_equal(currents.thermo_current(t), expected)
+    exact = [20.0 if x >= 52.0 else 20.0 * math.exp(-0.5 * ((52 - x) / sigma) ** 2) for x in t]
+    assert np.allclose(currents.thermo_current(t), exact, rtol=1e-15, atol=0)
+
+
+def test_exp64_is_exp_to_one_unit_in_the_last_place():
+    rng = np.random.default_rng(5)
+    x = np.concatenate([rng.uniform(-700, 709, 20000), rng.uniform(-3, 0, 20000)])
+    exact = np.array([math.exp(v) for v in x.tolist()])
+    assert np.all(np.abs(exp64(x) - exact) <= np.spacing(exact))
+    edges = exp64(np.array([np.nan, -np.inf, -701.0, 0.0, 710.0, np.inf]))
+    assert np.isnan(edges[0]) and edges[1:].tolist() == [0.0, 0.0, 1.0, np.inf, np.inf]
 
 
 def _reference_runs(ops, dt_ms=1.0, t0_s=0.0):

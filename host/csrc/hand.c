@@ -13,11 +13,11 @@
  * operations of currents.py, one for one:
  *   SA      gain * fabs(x)
  *   RA      dt = t - t_prev; dt = max(dt, T_s) (NaN stays NaN, like np.maximum);
- *           rate = dt > 0 ? fabs(x - x_prev) / dt : 0;  gain * rate
+ *           rate = dt > 0 ? fabs(x - x_prev) * (1 / dt) : 0;  gain * rate
  *           (t_prev, x_prev) is the source's previous sample, or the sample itself for the
  *           first one: rate 0
  *   thermo  q = t_max - x;  x >= t_max ? i_max : i_max * exp((-0.5 * (q * q)) / sigma2)
- *           exp is the C library's exp; currents.py calls the same one (math.exp)
+ *           exp is exp64.py's, which both sides compute by the same operations
  * and the step of a sample: ceil((t - t0) * 1000 / dt - 1e-9) in float64, as numpy. A
  * source's currents are computed in push order (each sample needs the one before); its queue
  * is then kept stably sorted by step, so samples that fall on one step take effect in push
@@ -50,7 +50,7 @@
 #define NH_BLOCK_NEURONS (8 * NH_BLOCK_VECTORS)
 #define NH_NO_STEP INT64_MAX
 #ifndef NH_HALF
-#define NH_HALF(vectors) (((vectors) + 1) / 2) /* the first thread's vectors */
+#define NH_HALF(vectors) ((vectors) / 2) /* the first thread's vectors */
 #endif
 #define NH_PAD NH_BLOCK_NEURONS /* floats before and after a queue's currents */
 #define NH_RATE_CHUNK 64        /* samples whose RA rates are computed together */
@@ -68,6 +68,7 @@ typedef struct {
     double t_previous;
     double *x_previous;           /* n_channels */
     double *rate;                 /* scratch: NH_RATE_CHUNK x n_channels */
+    double *tuning;               /* scratch: NH_RATE_CHUNK x thermoreceptors */
     int64_t *q_step;              /* queue: absolute step of each sample, sorted (stable) */
     float *q_current;             /* and its currents, n per sample (q_base + NH_PAD) */
     float *q_base;                /* NH_PAD floats either side: see nh_block_run_avx2_b */
@@ -109,7 +110,7 @@ struct nh_hand {
     int32_t n; /* neurons, padded to a multiple of 8 */
     float *v, *u, *current;
     const float *decay, *gain, *c, *d, *v_peak;
-    float h, hk004, hk5;
+    float h, hk004, k1;
     double t0, dt, t_max, sigma2, i_max;
     int32_t n_sources;
     nh_source *sources;
@@ -138,10 +139,65 @@ static int nh_use_avx2(void) {
 
 /* ---- currents ------------------------------------------------------------------------ */
 
-static double nh_thermo(const nh_hand *h, double x) {
-    double q = h->t_max - x;
-    double below = h->i_max * exp((-0.5 * (q * q)) / h->sigma2);
-    return x >= h->t_max ? h->i_max : below;
+/* exp64.py's exp, operation for operation (its constants come from there: receptors_build.py
+ * puts them before this file). nh_exp_many runs it over an array, 4 values at a time where
+ * AVX2 is: the same operations on each value, so the same bits. */
+static inline double nh_exp(double x) {
+    if (x != x) return x;
+    if (x < NH_EXP_LOW) return 0.0;
+    if (x > NH_EXP_HIGH) return HUGE_VAL;
+    double k = rint(x * NH_EXP_INV_LN2);
+    double r = (x - k * NH_EXP_LN2_HI) - k * NH_EXP_LN2_LO;
+    double p = NH_EXP_COEFFICIENTS[NH_EXP_DEGREE];
+    for (int j = NH_EXP_DEGREE - 1; j >= 0; j--) p = p * r + NH_EXP_COEFFICIENTS[j];
+    union {
+        uint64_t i;
+        double d;
+    } scale = {(uint64_t)((int64_t)k + 1023) << 52};
+    return p * scale.d;
+}
+
+static void nh_exp_many_portable(double *x, int64_t n) {
+    for (int64_t i = 0; i < n; i++) x[i] = nh_exp(x[i]);
+}
+
+#ifdef NH_HAVE_AVX2_PATH
+__attribute__((target("avx2"))) static void nh_exp_many_avx2(double *x, int64_t n) {
+    const __m256d low = _mm256_set1_pd(NH_EXP_LOW), high = _mm256_set1_pd(NH_EXP_HIGH);
+    const __m256d inv_ln2 = _mm256_set1_pd(NH_EXP_INV_LN2);
+    const __m256d ln2_hi = _mm256_set1_pd(NH_EXP_LN2_HI), ln2_lo = _mm256_set1_pd(NH_EXP_LN2_LO);
+    const __m256d inf = _mm256_set1_pd(HUGE_VAL), zero = _mm256_setzero_pd();
+    int64_t i = 0;
+    for (; i + 4 <= n; i += 4) {
+        __m256d xi = _mm256_loadu_pd(x + i);
+        __m256d in = _mm256_min_pd(_mm256_max_pd(xi, low), high); /* NaN: low, then fixed */
+        __m256d k = _mm256_round_pd(_mm256_mul_pd(in, inv_ln2),
+                                    _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
+        __m256d r = _mm256_sub_pd(_mm256_sub_pd(in, _mm256_mul_pd(k, ln2_hi)),
+                                  _mm256_mul_pd(k, ln2_lo));
+        __m256d p = _mm256_set1_pd(NH_EXP_COEFFICIENTS[NH_EXP_DEGREE]);
+        for (int j = NH_EXP_DEGREE - 1; j >= 0; j--)
+            p = _mm256_add_pd(_mm256_mul_pd(p, r), _mm256_set1_pd(NH_EXP_COEFFICIENTS[j]));
+        __m256i e = _mm256_cvtepi32_epi64(_mm256_cvtpd_epi32(k)); /* k is a whole number */
+        e = _mm256_slli_epi64(_mm256_add_epi64(e, _mm256_set1_epi64x(1023)), 52);
+        __m256d y = _mm256_mul_pd(p, _mm256_castsi256_pd(e));
+        y = _mm256_blendv_pd(y, zero, _mm256_cmp_pd(xi, low, _CMP_LT_OQ));
+        y = _mm256_blendv_pd(y, inf, _mm256_cmp_pd(xi, high, _CMP_GT_OQ));
+        y = _mm256_blendv_pd(y, xi, _mm256_cmp_pd(xi, xi, _CMP_UNORD_Q));
+        _mm256_storeu_pd(x + i, y);
+    }
+    for (; i < n; i++) x[i] = nh_exp(x[i]);
+}
+#endif
+
+static void nh_exp_many(double *x, int64_t n) {
+#ifdef NH_HAVE_AVX2_PATH
+    if (nh_use_avx2()) {
+        nh_exp_many_avx2(x, n);
+        return;
+    }
+#endif
+    nh_exp_many_portable(x, n);
 }
 
 /* The currents of n samples of source s into out (n x s->n); updates the previous sample.
@@ -150,15 +206,17 @@ __attribute__((always_inline)) static inline void
 nh_source_currents_body(const nh_hand *h, nh_source *s, int64_t n, const double *times,
                         const double *values, float *out) {
     const int32_t n_sa = s->n_sa, n_sa_ra = s->n_sa + s->n_ra, n_all = s->n;
+    const int32_t n_thermo = n_all - n_sa_ra;
     const int32_t nch = s->n_channels, ra_lo = s->ra_lo, ra_hi = s->ra_hi;
     const int32_t *restrict o = s->out, *restrict col = s->column;
     const double *restrict g = s->gain;
-    const double min_interval = s->min_interval;
+    const double min_interval = s->min_interval, t_max = h->t_max, i_max = h->i_max;
+    const double sigma2 = h->sigma2;
     /* the sample before the first: the source's previous one, or the first itself */
     const double *before = s->has_previous ? s->x_previous : values;
     double t_before = s->has_previous ? s->t_previous : times[0];
-    /* NH_RATE_CHUNK samples at a time: first their rates (divisions that overlap), then the
-     * currents, which read the rates well after they are stored */
+    /* NH_RATE_CHUNK samples at a time: first their rates and the thermoreceptors' tuning
+     * (exp, vectorized over the chunk), then the currents */
     for (int64_t k0 = 0; k0 < n; k0 += NH_RATE_CHUNK) {
         const int64_t k1 = k0 + NH_RATE_CHUNK < n ? k0 + NH_RATE_CHUNK : n;
         if (s->n_ra) {
@@ -168,7 +226,8 @@ nh_source_currents_body(const nh_hand *h, nh_source *s, int64_t n, const double 
                 double dt = times[k] - t_before;
                 if (!(dt != dt) && !(dt >= min_interval)) dt = min_interval; /* np.maximum */
                 if (dt > 0) {
-                    for (int32_t j = ra_lo; j < ra_hi; j++) rate[j] = fabs(x[j] - before[j]) / dt;
+                    const double per_s = 1.0 / dt;
+                    for (int32_t j = ra_lo; j < ra_hi; j++) rate[j] = fabs(x[j] - before[j]) * per_s;
                 } else {
                     for (int32_t j = ra_lo; j < ra_hi; j++) rate[j] = 0.0;
                 }
@@ -176,14 +235,29 @@ nh_source_currents_body(const nh_hand *h, nh_source *s, int64_t n, const double 
                 t_before = times[k];
             }
         }
+        if (n_thermo) {
+            double *restrict tuning = s->tuning;
+            for (int64_t k = k0; k < k1; k++) {
+                const double *restrict x = values + k * nch;
+                for (int32_t m = 0; m < n_thermo; m++) {
+                    const double q = t_max - x[col[n_sa_ra + m]];
+                    tuning[(k - k0) * n_thermo + m] = (-0.5 * (q * q)) / sigma2;
+                }
+            }
+            nh_exp_many(tuning, (k1 - k0) * n_thermo);
+        }
         for (int64_t k = k0; k < k1; k++) {
             const double *restrict x = values + k * nch;
             const double *restrict rate = s->rate + (k - k0) * nch;
+            const double *restrict tuning = s->tuning + (k - k0) * n_thermo;
             float *restrict row = out + k * n_all;
             int32_t m = 0;
             for (; m < n_sa; m++) row[o[m]] = (float)(g[m] * fabs(x[col[m]]));
             for (; m < n_sa_ra; m++) row[o[m]] = (float)(g[m] * rate[col[m]]);
-            for (; m < n_all; m++) row[o[m]] = (float)nh_thermo(h, x[col[m]]);
+            for (; m < n_all; m++) {
+                const double below = i_max * tuning[m - n_sa_ra];
+                row[o[m]] = (float)(x[col[m]] >= t_max ? i_max : below);
+            }
         }
     }
     if (s->n_ra && n > 0) {
@@ -450,7 +524,7 @@ static void nh_block_run_portable(nh_hand *h, nh_block *b, int64_t start, int64_
     float v[NH_BLOCK_NEURONS], u[NH_BLOCK_NEURONS], drive[NH_BLOCK_NEURONS];
     const float *decay = h->decay + lo, *gain = h->gain + lo, *c = h->c + lo, *d = h->d + lo;
     const float *v_peak = h->v_peak + lo;
-    const float hh = h->h, hk004 = h->hk004, hk5 = h->hk5;
+    const float hh = h->h, hk004 = h->hk004, k1 = h->k1;
     nh_cursor cur;
     int64_t next = nh_cursor_init(h, b, &cur);
     for (int32_t i = 0; i < width; i++) {
@@ -474,7 +548,7 @@ static void nh_block_run_portable(nh_hand *h, nh_block *b, int64_t start, int64_
         }
         for (int32_t i = 0; i < width; i++) {
             if (izh_neuron(v + i, u + i, drive[i], c[i], d[i], v_peak[i], decay[i], gain[i], hh,
-                           hk004, hk5)) {
+                           hk004, k1)) {
                 spike_step[count] = step;
                 spike_neuron[count] = lo + i;
                 count++;
@@ -496,13 +570,23 @@ __attribute__((target("avx2"), always_inline)) static inline void
 nh_block_run_avx2_b(nh_hand *h, nh_block *b, int64_t start, int64_t end, const int B) {
     const int32_t lo = b->lo;
     /* v and u in registers; the drive and the constants are read from memory (the loads
-     * are off the critical path, and 16 registers do not hold them all for B = 4) */
+     * are off the critical path, and 16 registers do not hold them all for B = 4), from
+     * copies on the stack, which the stack pointer addresses: no register holds a pointer
+     * to them, which leaves enough for v and u not to spill */
     __m256 v[NH_BLOCK_VECTORS], u[NH_BLOCK_VECTORS];
     float drive[NH_BLOCK_NEURONS] __attribute__((aligned(32)));
-    const float *vp = h->v_peak + lo, *c = h->c + lo, *d = h->d + lo;
-    const float *decay = h->decay + lo, *gain = h->gain + lo;
+    float vp[NH_BLOCK_NEURONS] __attribute__((aligned(32))), c[NH_BLOCK_NEURONS] __attribute__((aligned(32)));
+    float d[NH_BLOCK_NEURONS] __attribute__((aligned(32))), decay[NH_BLOCK_NEURONS] __attribute__((aligned(32)));
+    float gain[NH_BLOCK_NEURONS] __attribute__((aligned(32)));
+    for (int i = 0; i < 8 * B; i++) {
+        vp[i] = h->v_peak[lo + i];
+        c[i] = h->c[lo + i];
+        d[i] = h->d[lo + i];
+        decay[i] = h->decay[lo + i];
+        gain[i] = h->gain[lo + i];
+    }
     const __m256 vh = _mm256_set1_ps(h->h), k4 = _mm256_set1_ps(h->hk004);
-    const __m256 k5 = _mm256_set1_ps(h->hk5);
+    const __m256 k1 = _mm256_set1_ps(h->k1);
     nh_cursor cur;
     int64_t next = nh_cursor_init(h, b, &cur);
     int64_t count = 0, limit = -1, *spike_step = NULL; /* grow when count > limit */
@@ -554,10 +638,10 @@ nh_block_run_avx2_b(nh_hand *h, nh_block *b, int64_t start, int64_t end, const i
             __m256 vi = v[j], ui = u[j];
             __m256 fire = _mm256_cmp_ps(vi, _mm256_loadu_ps(vp + 8 * j), _CMP_GE_OQ);
             vi = _mm256_blendv_ps(vi, _mm256_loadu_ps(c + 8 * j), fire);
-            ui = _mm256_blendv_ps(ui, _mm256_add_ps(ui, _mm256_loadu_ps(d + 8 * j)), fire);
+            ui = _mm256_add_ps(ui, _mm256_and_ps(fire, _mm256_loadu_ps(d + 8 * j)));
             __m256 hw = _mm256_mul_ps(vh, _mm256_sub_ps(_mm256_load_ps(drive + 8 * j), ui));
-            vi = _mm256_add_ps(vi, _mm256_add_ps(_mm256_mul_ps(_mm256_add_ps(_mm256_mul_ps(k4, vi), k5), vi), hw));
-            vi = _mm256_add_ps(vi, _mm256_add_ps(_mm256_mul_ps(_mm256_add_ps(_mm256_mul_ps(k4, vi), k5), vi), hw));
+            vi = _mm256_add_ps(_mm256_mul_ps(_mm256_add_ps(_mm256_mul_ps(k4, vi), k1), vi), hw);
+            vi = _mm256_add_ps(_mm256_mul_ps(_mm256_add_ps(_mm256_mul_ps(k4, vi), k1), vi), hw);
             u[j] = _mm256_add_ps(_mm256_mul_ps(_mm256_loadu_ps(decay + 8 * j), ui),
                                  _mm256_mul_ps(_mm256_loadu_ps(gain + 8 * j), vi));
             v[j] = vi;
@@ -882,6 +966,7 @@ void nh_hand_free(nh_hand *h) {
         free(s->gain);
         free(s->x_previous);
         free(s->rate);
+        free(s->tuning);
         free(s->q_step);
         free(s->q_base);
         free(s->r_step);
@@ -935,7 +1020,7 @@ nh_hand *nh_hand_new(int32_t n, int32_t n_sources, const int32_t *first, const i
                      const int32_t *channels, const double *min_interval, const int32_t *kind,
                      const int32_t *column, const double *gain, float *v, float *u,
                      float *current, const float *decay, const float *gain_u, const float *c,
-                     const float *d, const float *v_peak, float h_, float hk004, float hk5,
+                     const float *d, const float *v_peak, float h_, float hk004, float k1,
                      double t0, double dt, double t_max, double sigma2, double i_max,
                      int32_t two_threads_min) {
     if (n % 8 || n < 0) return NULL;
@@ -952,7 +1037,7 @@ nh_hand *nh_hand_new(int32_t n, int32_t n_sources, const int32_t *first, const i
     h->v_peak = v_peak;
     h->h = h_;
     h->hk004 = hk004;
-    h->hk5 = hk5;
+    h->k1 = k1;
     h->t0 = t0;
     h->dt = dt;
     h->t_max = t_max;
@@ -978,7 +1063,9 @@ nh_hand *nh_hand_new(int32_t n, int32_t n_sources, const int32_t *first, const i
         s->gain = malloc(m * sizeof(double));
         s->x_previous = calloc(ch, sizeof(double));
         s->rate = calloc(ch * NH_RATE_CHUNK, sizeof(double));
-        if (!s->out || !s->column || !s->gain || !s->x_previous || !s->rate) goto fail;
+        s->tuning = calloc(m * NH_RATE_CHUNK, sizeof(double));
+        if (!s->out || !s->column || !s->gain || !s->x_previous || !s->rate || !s->tuning)
+            goto fail;
         s->ra_lo = s->n_channels;
         s->ra_hi = 0;
         int32_t m_at = 0;

@@ -17,23 +17,21 @@
  * (izhikevich.py's docstring). Returns whether it fired at this step. */
 static inline int32_t izh_neuron(float *v, float *u, float drive, float c, float d,
                                  float v_peak, float decay, float gain, float h, float hk004,
-                                 float hk5) {
+                                 float k1) {
     float vi = *v, ui = *u;
     int32_t f = vi >= v_peak;
-    if (f) {
-        vi = c;
-        ui = ui + d;
-    }
+    if (f) vi = c;
+    ui = ui + (f ? d : 0.0f); /* the vector kernels add d masked by the spike: + 0 elsewhere */
     float hw = h * (drive - ui); /* u is the same in both half steps */
-    vi = vi + ((hk004 * vi + hk5) * vi + hw);
-    vi = vi + ((hk004 * vi + hk5) * vi + hw);
+    vi = (hk004 * vi + k1) * vi + hw;
+    vi = (hk004 * vi + k1) * vi + hw;
     *u = decay * ui + gain * vi;
     *v = vi;
     return f;
 }
 
 /* One step of the neurons [0, n), n a multiple of 8. drive = I + 140, held with I;
- * hk004 = h 0.04, hk5 = h 5 with h = dt / 2; decay = 1 - dt a and gain = dt a b per neuron.
+ * hk004 = h 0.04, k1 = 1 + h 5 with h = dt / 2; decay = 1 - dt a and gain = dt a b per neuron.
  * masks[k] gets bit j set when neuron 8 k + j fires at this step. Returns whether any fired.
  * The portable version is the statement; the AVX2 one does the same operations on 8
  * neurons at once (no fused multiply-add, so the results are the same bits). */
@@ -41,11 +39,11 @@ static int32_t izh_step(int32_t n, float *restrict v, float *restrict u,
                         const float *restrict drive, const float *restrict decay,
                         const float *restrict gain, const float *restrict c,
                         const float *restrict d, const float *restrict v_peak, float h,
-                        float hk004, float hk5, uint8_t *restrict masks) {
+                        float hk004, float k1, uint8_t *restrict masks) {
     int32_t any = 0;
     for (int32_t i = 0; i < n; i++) {
         int32_t f = izh_neuron(v + i, u + i, drive[i], c[i], d[i], v_peak[i], decay[i], gain[i],
-                               h, hk004, hk5);
+                               h, hk004, k1);
         if ((i & 7) == 0) masks[i >> 3] = 0;
         masks[i >> 3] |= (uint8_t)(f << (i & 7));
         any |= f;
@@ -59,17 +57,17 @@ static int32_t izh_step_avx2(int32_t n, float *restrict v, float *restrict u,
                              const float *restrict drive, const float *restrict decay,
                              const float *restrict gain, const float *restrict c,
                              const float *restrict d, const float *restrict v_peak, float h,
-                             float hk004, float hk5, uint8_t *restrict masks) {
-    const __m256 vh = _mm256_set1_ps(h), k4 = _mm256_set1_ps(hk004), k5 = _mm256_set1_ps(hk5);
+                             float hk004, float k1, uint8_t *restrict masks) {
+    const __m256 vh = _mm256_set1_ps(h), k4 = _mm256_set1_ps(hk004), k1v = _mm256_set1_ps(k1);
     int32_t any = 0;
     for (int32_t i = 0; i < n; i += 8) {
         __m256 vi = _mm256_loadu_ps(v + i), ui = _mm256_loadu_ps(u + i);
         __m256 fire = _mm256_cmp_ps(vi, _mm256_loadu_ps(v_peak + i), _CMP_GE_OQ);
         vi = _mm256_blendv_ps(vi, _mm256_loadu_ps(c + i), fire);
-        ui = _mm256_blendv_ps(ui, _mm256_add_ps(ui, _mm256_loadu_ps(d + i)), fire);
+        ui = _mm256_add_ps(ui, _mm256_and_ps(fire, _mm256_loadu_ps(d + i)));
         __m256 hw = _mm256_mul_ps(vh, _mm256_sub_ps(_mm256_loadu_ps(drive + i), ui));
-        vi = _mm256_add_ps(vi, _mm256_add_ps(_mm256_mul_ps(_mm256_add_ps(_mm256_mul_ps(k4, vi), k5), vi), hw));
-        vi = _mm256_add_ps(vi, _mm256_add_ps(_mm256_mul_ps(_mm256_add_ps(_mm256_mul_ps(k4, vi), k5), vi), hw));
+        vi = _mm256_add_ps(_mm256_mul_ps(_mm256_add_ps(_mm256_mul_ps(k4, vi), k1v), vi), hw);
+        vi = _mm256_add_ps(_mm256_mul_ps(_mm256_add_ps(_mm256_mul_ps(k4, vi), k1v), vi), hw);
         ui = _mm256_add_ps(_mm256_mul_ps(_mm256_loadu_ps(decay + i), ui),
                            _mm256_mul_ps(_mm256_loadu_ps(gain + i), vi));
         _mm256_storeu_ps(v + i, vi);
@@ -94,12 +92,12 @@ static void set_drive(float *restrict drive, const float *restrict current, int6
  * apply at once). Spikes go to (spike_step, spike_neuron) in step order; the run stops
  * early, before a step that could overflow `capacity`. Returns the number of spikes (-1 if
  * n is not a multiple of 8) and sets *steps_done and *events_done. The constants (h,
- * hk004, hk5, decay, gain) are those of izhikevich.py, rounded to float32 there. masks:
+ * hk004, k1, decay, gain) are those of izhikevich.py, rounded to float32 there. masks:
  * scratch of n / 8 bytes; drive: scratch of n floats. Callers pad n with neurons that get
  * no input: they rest and never fire. */
 int64_t nh_izh_run(int32_t n, float *v, float *u, float *current,
                    const float *decay, const float *gain, const float *c, const float *d,
-                   const float *v_peak, float h, float hk004, float hk5, int64_t n_steps,
+                   const float *v_peak, float h, float hk004, float k1, int64_t n_steps,
                    const int64_t *ev_step, const int32_t *ev_first, const int32_t *ev_count,
                    const float *ev_values, int64_t n_events,
                    int64_t *spike_step, int32_t *spike_neuron, int64_t capacity,
@@ -123,7 +121,7 @@ int64_t nh_izh_run(int32_t n, float *v, float *u, float *current,
             value_at += ev_count[m];
             m++;
         }
-        if (step_fn(n, v, u, drive, decay, gain, c, d, v_peak, h, hk004, hk5, masks)) {
+        if (step_fn(n, v, u, drive, decay, gain, c, d, v_peak, h, hk004, k1, masks)) {
             for (int32_t k = 0; k < n / 8; k++) {
                 uint32_t mask = masks[k];
                 if (!mask) continue;

@@ -12,38 +12,41 @@ Gains (constructor parameters of `Gains`) put each sensor's working range on the
 useful firing range. Spikes in the first second of a held input (tests/test_encoders.py
 checks this table):
 
-    SA fingertip  5 per N        0.5 N -> 0, 1 N -> 10, 2 N -> 21, 4 N -> 39, 8 N -> 72,
+    SA fingertip  5 per N        0.5 N -> 0, 1 N -> 10, 2 N -> 21, 4 N -> 39, 8 N -> 73,
                                  16 N -> 172 (fingertip grasp forces are 0.5-15 N; the
                                  OMD-20-SE-40N spans 40 N). SA rheobase is 3.8 mV/ms.
-    SA skin       12 per N       0.25 N -> 1 (onset), 0.5 N -> 12, 1 N -> 24, 2 N -> 44,
-                                 4 N -> 86 (a palm press spreads over 7 cells x 3 sensors:
+    SA skin       12 per N       0.25 N -> 1 (onset), 0.5 N -> 13, 1 N -> 25, 2 N -> 47,
+                                 4 N -> 87 (a palm press spreads over 7 cells x 3 sensors:
                                  0.1-3 N each)
     RA fingertip  0.1 per N/s    5 N/s -> 1 (the onset only), 10 N/s -> 9, 50 N/s -> 22,
-                                 200 N/s -> 67. The RA neuron fires from 0.66 mV/ms on; the
+                                 200 N/s -> 63. The RA neuron fires from 0.66 mV/ms on; the
                                  OptoForce's noise (2.5 mN resolution; 10 mN on a noisy
                                  set-up) differentiates to 1.5-5 N/s at 350 Hz, which this
                                  gain keeps below it.
-    RA skin       0.25 per N/s   2 N/s -> 1, 10 N/s -> 14, 50 N/s -> 44, 200 N/s -> 204
+    RA skin       0.25 per N/s   2 N/s -> 1, 10 N/s -> 14, 50 N/s -> 43, 200 N/s -> 204
                                  (send-on-delta already holds back changes below 0.02 N)
-    RA accel.     0.1 per g/s    2.5 g/s -> 0, 25 g/s -> 14, 100 g/s -> 35, 500 g/s -> 204
-    thermo        25 C -> 17 (ongoing activity), 32 C -> 27, 38 C -> 44 (after a burst:
-                  the first intervals 3 and 4 ms), 52 C -> 67
+    RA accel.     0.1 per g/s    2.5 g/s -> 0, 25 g/s -> 14, 100 g/s -> 33, 500 g/s -> 204
+    thermo        25 C -> 17 (ongoing activity), 32 C -> 28, 38 C -> 42 (after a burst:
+                  the first intervals 3 and 4 ms), 52 C -> 63
 
 The state a streaming encoder carries is the previous sample of each RA channel.
 
 The float operations, which the C encoder (csrc/hand.c) repeats one for one: everything in
 float64, rounded once to float32 at the end (as `astype(np.float32)`):
     SA       gain * |x|
-    RA       dt = max(t - t_prev, T_s)  (NaN stays NaN);  rate = |x - x_prev| / dt if dt > 0
-             else 0;  gain * rate.  (t_prev, x_prev) = (t, x) for a channel's first sample
+    RA       dt = max(t - t_prev, T_s)  (NaN stays NaN);  rate = |x - x_prev| * (1 / dt) if
+             dt > 0 else 0;  gain * rate.  (t_prev, x_prev) = (t, x) for a channel's first
+             sample
     thermo   q = T_max - T;  I_max if T >= T_max else I_max * exp((-0.5 * (q * q)) / sigma^2)
-             with sigma^2 computed as sigma**2 in Python and exp the C library's (math.exp)
+             with sigma^2 computed as sigma**2 in Python and exp that of exp64.py, whose fixed
+             operations numpy and C compute alike
 """
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
+
+from .exp64 import exp64
 
 T_MAX_C = 52.0
 T_A_C = 38.0
@@ -83,7 +86,7 @@ def ra_current(times_s, values, gain, previous=None, min_interval_s=0.0):
         x_before = np.concatenate([previous[1][None, :], values[:-1]])
     dt = np.maximum(times_s - t_before, min_interval_s)
     safe = np.where(dt > 0, dt, 1.0)
-    rate = np.where((dt > 0)[:, None], np.abs(values - x_before) / safe[:, None], 0.0)
+    rate = np.where((dt > 0)[:, None], np.abs(values - x_before) * (1.0 / safe)[:, None], 0.0)
     return gain * rate, (float(times_s[-1]), values[-1].copy())
 
 
@@ -92,12 +95,5 @@ def thermo_current(temperature_c, gains=DEFAULT_GAINS):
     t = np.asarray(temperature_c, dtype=np.float64)
     q = gains.t_max_c - t
     exponent = -0.5 * (q * q) / sigma**2  # q * q: what numpy computes for q ** 2
-    below = gains.i_max * _c_exp(exponent)
+    below = gains.i_max * exp64(exponent)
     return np.where(t >= gains.t_max_c, gains.i_max, below)
-
-
-def _c_exp(x):
-    """exp of a float64 array with the C library's exp (math.exp), the function the C encoder
-    calls: numpy's own exp may differ from it in the last bit on some CPUs."""
-    out = np.fromiter(map(math.exp, x.ravel().tolist()), dtype=np.float64, count=x.size)
-    return out.reshape(x.shape)

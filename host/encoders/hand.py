@@ -177,7 +177,7 @@ class HandEncoder:
     def _new_core(self):
         """The C encoder (csrc/hand.c), bound to self.population's arrays."""
         pop = self.population
-        h, hk004, hk5, decay, gain = izhikevich.step_constants(
+        h, hk004, k1, decay, gain = izhikevich.step_constants(
             self.dt_ms, pop.padded("a"), pop.padded("b")
         )
         srcs = list(self.sources.values())
@@ -201,7 +201,7 @@ class HandEncoder:
         core = _lib.nh_hand_new(
             pop.n_padded, len(srcs), ptr["first"], ptr["count"], ptr["channels"],
             ptr["min_interval"], ptr["kind"], ptr["column"], ptr["gain"], *state, *params,
-            float(h), float(hk004), float(hk5), float(self.t0_s), float(self.dt_ms),
+            float(h), float(hk004), float(k1), float(self.t0_s), float(self.dt_ms),
             float(self.gains.t_max_c), float(sigma**2), float(self.gains.i_max),
             TWO_THREADS_MIN,
         )  # fmt: skip

@@ -15,14 +15,17 @@ current held from the latest sample at or before the step's start: nothing is in
 
 The arithmetic is float32, arranged to take few operations (the kernel's cost is its
 operation count), in exactly this form in both implementations:
+    u <- u + (d if fired else 0)                 the vector kernels add d under the spike mask
     hw = h ((I + 140) - u)                       once per step
-    v <- v + ((h0.04 v + h5) v + hw)             each half step; h0.04 = h x 0.04, h5 = h x 5
+    v <- (h0.04 v + k1) v + hw                   each half step; h0.04 = h x 0.04, k1 = 1 + h x 5
     u <- (1 - dt a) u + (dt a b) v
-with the products of constants rounded to float32 once. For dt = 1 ms (h a power of two) the
-half steps equal the textbook form bit for bit. The C extension and `simulate_reference` give
-the same spikes bit for bit (and so does the hand encoder's streaming core, csrc/hand.c,
-which runs the same operations on blocks of neurons, many steps at a time). Neurons start at
-rest (the stable fixed point for I = 0), so nothing fires before an input arrives.
+with the products and sums of constants rounded to float32 once. The half step is the
+textbook v + h (0.04 v^2 + 5 v + 140 - u + I) with v folded into the linear term, which saves
+two of its five operations; it rounds differently from the textbook order, not less
+accurately. The C extension and `simulate_reference` give the same spikes bit for bit (and
+so does the hand encoder's streaming core, csrc/hand.c, which runs the same operations on
+blocks of neurons, many steps at a time). Neurons start at rest (the stable fixed point for
+I = 0), so nothing fires before an input arrives.
 
 Parameters from the paper's Table (REFERENCE.md, section 1): SA a 0.02, b 0.2, c -65, d 8;
 RA a 0.02, b 0.25, c -55, d 4; both v_peak 30 mV.
@@ -97,12 +100,12 @@ class Population:
 
 
 def step_constants(dt_ms, a, b):
-    """float32 constants of a step of dt_ms: (h, h 0.04, h 5, 1 - dt a, dt a b)."""
+    """float32 constants of a step of dt_ms: (h, h 0.04, 1 + h 5, 1 - dt a, dt a b)."""
     dt = np.float32(dt_ms)
     h = np.float32(0.5) * dt
     dt_a = dt * np.asarray(a, dtype=np.float32)
-    return (h, h * np.float32(0.04), h * np.float32(5.0), np.float32(1.0) - dt_a,
-            dt_a * np.asarray(b, dtype=np.float32))  # fmt: skip
+    return (h, h * np.float32(0.04), np.float32(1.0) + h * np.float32(5.0),
+            np.float32(1.0) - dt_a, dt_a * np.asarray(b, dtype=np.float32))  # fmt: skip
 
 
 def _ptr(array, ctype):
@@ -121,11 +124,11 @@ def run_events(pop, dt_ms, n_steps, ev_step, ev_first, ev_count, ev_values):
     capacity = max(4 * n, min(n_steps * n, 1 << 20))
     masks = np.empty(n // _LANES, dtype=np.uint8)
     drive = np.empty(n, dtype=np.float32)
-    h, hk004, hk5, decay, gain = step_constants(dt_ms, pop.padded("a"), pop.padded("b"))
+    h, hk004, k1, decay, gain = step_constants(dt_ms, pop.padded("a"), pop.padded("b"))
     state = [_ptr(pop.padded(name), "float") for name in ("v", "u", "current")]
     params = [_ptr(decay, "float"), _ptr(gain, "float")]
     params += [_ptr(pop.padded(k), "float") for k in ("c", "d", "v_peak")]
-    params += [float(h), float(hk004), float(hk5)]
+    params += [float(h), float(hk004), float(k1)]
     steps_out, neurons_out = [], []
     done_steps = np.zeros(1, dtype=np.int64)
     done_events = np.zeros(1, dtype=np.int64)
@@ -174,7 +177,8 @@ def simulate_reference(currents, params, dt_ms=1.0, population=None):
     currents = np.asarray(currents, dtype=np.float32)
     n_steps, n = currents.shape
     pop = population if population is not None else Population(_expand(params, n))
-    h, hk004, hk5, decay, gain = step_constants(dt_ms, pop.a, pop.b)
+    h, hk004, k1, decay, gain = step_constants(dt_ms, pop.a, pop.b)
+    zero = np.float32(0.0)
     k140 = np.float32(140.0)
     v, u = pop.v.copy(), pop.u.copy()
     fired_steps, fired_neurons = [], []
@@ -186,10 +190,10 @@ def simulate_reference(currents, params, dt_ms=1.0, population=None):
             fired_steps.append(np.full(idx.size, k, dtype=np.int64))
             fired_neurons.append(idx.astype(np.int32))
         v = np.where(fired, pop.c, v)
-        u = np.where(fired, u + pop.d, u)
+        u = u + np.where(fired, pop.d, zero)
         hw = h * ((current + k140) - u)
-        v = v + ((hk004 * v + hk5) * v + hw)
-        v = v + ((hk004 * v + hk5) * v + hw)
+        v = (hk004 * v + k1) * v + hw
+        v = (hk004 * v + k1) * v + hw
         u = decay * u + gain * v
     pop.v[:], pop.u[:] = v, u
     if n_steps:
