@@ -565,7 +565,8 @@ static void nh_block_run_portable(nh_hand *h, nh_block *b, int64_t start, int64_
 
 #ifdef NH_HAVE_AVX2_PATH
 /* The same with B vectors of 8 neurons in AVX2 registers (no fused multiply-add: the same
- * bits). B is a constant in each of the four instances below. */
+ * bits). B is a constant in each of the four instances below; the loops over the vectors
+ * are unrolled explicitly, without which GCC keeps v and u in memory, not registers. */
 __attribute__((target("avx2"), always_inline)) static inline void
 nh_block_run_avx2_b(nh_hand *h, nh_block *b, int64_t start, int64_t end, const int B) {
     const int32_t lo = b->lo;
@@ -591,7 +592,7 @@ nh_block_run_avx2_b(nh_hand *h, nh_block *b, int64_t start, int64_t end, const i
     int64_t next = nh_cursor_init(h, b, &cur);
     int64_t count = 0, limit = -1, *spike_step = NULL; /* grow when count > limit */
     int32_t *spike_neuron = NULL;
-    for (int j = 0; j < B; j++) {
+    _Pragma("GCC unroll 4") for (int j = 0; j < B; j++) {
         const int32_t i = lo + 8 * j;
         v[j] = _mm256_loadu_ps(h->v + i);
         u[j] = _mm256_loadu_ps(h->u + i);
@@ -613,7 +614,7 @@ nh_block_run_avx2_b(nh_hand *h, nh_block *b, int64_t start, int64_t end, const i
                     while (j < s->due && s->q_step[j] <= step);
                     const float *row = s->q_current + (j - 1) * s->n + (lo - s->first);
                     const float *lane = (const float *)(b->lanes + k * NH_BLOCK_NEURONS);
-                    for (int jv = 0; jv < B; jv++)
+                    _Pragma("GCC unroll 4") for (int jv = 0; jv < B; jv++)
                         _mm256_store_ps(drive + 8 * jv, _mm256_blendv_ps(
                             _mm256_load_ps(drive + 8 * jv),
                             _mm256_add_ps(_mm256_loadu_ps(row + 8 * jv), k140),
@@ -634,7 +635,7 @@ nh_block_run_avx2_b(nh_hand *h, nh_block *b, int64_t start, int64_t end, const i
             limit = b->cap - 8 * B;
         }
         uint32_t bits = 0;
-        for (int j = 0; j < B; j++) {
+        _Pragma("GCC unroll 4") for (int j = 0; j < B; j++) {
             __m256 vi = v[j], ui = u[j];
             __m256 fire = _mm256_cmp_ps(vi, _mm256_loadu_ps(vp + 8 * j), _CMP_GE_OQ);
             vi = _mm256_blendv_ps(vi, _mm256_loadu_ps(c + 8 * j), fire);
@@ -663,7 +664,7 @@ nh_block_run_avx2_b(nh_hand *h, nh_block *b, int64_t start, int64_t end, const i
         }
     }
     if (!b->failed) b->n_spikes = count;
-    for (int j = 0; j < B; j++) {
+    _Pragma("GCC unroll 4") for (int j = 0; j < B; j++) {
         _mm256_storeu_ps(h->v + lo + 8 * j, v[j]);
         _mm256_storeu_ps(h->u + lo + 8 * j, u[j]);
     }
