@@ -565,10 +565,18 @@ static void nh_block_run_portable(nh_hand *h, nh_block *b, int64_t start, int64_
 
 #ifdef NH_HAVE_AVX2_PATH
 /* The same with B vectors of 8 neurons in AVX2 registers (no fused multiply-add: the same
- * bits). B is a constant in each of the four instances below; the loops over the vectors
- * are unrolled explicitly, without which GCC keeps v and u in memory, not registers. */
+ * bits). B is a constant in each instance below; the loops over the vectors are unrolled
+ * explicitly, without which GCC keeps v and u in memory, not registers.
+ *
+ * S (scaled), where h is a power of two (dt = 1 ms: h = 0.5): the kernel keeps U = h u and
+ * the drive as h (I + 140), with d and the u gain scaled by h, and steps
+ *     U <- U + (h d if fired);  hw = h (I + 140) - U;  ...;  U <- (1 - dt a) U + (h dt a b) v
+ * which saves the multiply of hw. Scaling by a power of two is exact, and these values are
+ * never subnormal (u is a sum of products far from 1e-38, or 0), so every U is exactly h u
+ * and the spikes are those of the unscaled operations, bit for bit. */
 __attribute__((target("avx2"), always_inline)) static inline void
-nh_block_run_avx2_b(nh_hand *h, nh_block *b, int64_t start, int64_t end, const int B) {
+nh_block_run_avx2_b(nh_hand *h, nh_block *b, int64_t start, int64_t end, const int B,
+                    const int S) {
     const int32_t lo = b->lo;
     /* v and u in registers; the drive and the constants are read from memory (the loads
      * are off the critical path, and 16 registers do not hold them all for B = 4), from
@@ -579,15 +587,16 @@ nh_block_run_avx2_b(nh_hand *h, nh_block *b, int64_t start, int64_t end, const i
     float vp[NH_BLOCK_NEURONS] __attribute__((aligned(32))), c[NH_BLOCK_NEURONS] __attribute__((aligned(32)));
     float d[NH_BLOCK_NEURONS] __attribute__((aligned(32))), decay[NH_BLOCK_NEURONS] __attribute__((aligned(32)));
     float gain[NH_BLOCK_NEURONS] __attribute__((aligned(32)));
+    const float scale = S ? h->h : 1.0f; /* of u, d, the u gain and the drive */
     for (int i = 0; i < 8 * B; i++) {
         vp[i] = h->v_peak[lo + i];
         c[i] = h->c[lo + i];
-        d[i] = h->d[lo + i];
+        d[i] = scale * h->d[lo + i];
         decay[i] = h->decay[lo + i];
-        gain[i] = h->gain[lo + i];
+        gain[i] = scale * h->gain[lo + i];
     }
     const __m256 vh = _mm256_set1_ps(h->h), k4 = _mm256_set1_ps(h->hk004);
-    const __m256 k1 = _mm256_set1_ps(h->k1);
+    const __m256 k1 = _mm256_set1_ps(h->k1), vscale = _mm256_set1_ps(scale);
     nh_cursor cur;
     int64_t next = nh_cursor_init(h, b, &cur);
     int64_t count = 0, limit = -1, *spike_step = NULL; /* grow when count > limit */
@@ -595,9 +604,9 @@ nh_block_run_avx2_b(nh_hand *h, nh_block *b, int64_t start, int64_t end, const i
     _Pragma("GCC unroll 4") for (int j = 0; j < B; j++) {
         const int32_t i = lo + 8 * j;
         v[j] = _mm256_loadu_ps(h->v + i);
-        u[j] = _mm256_loadu_ps(h->u + i);
-        _mm256_store_ps(drive + 8 * j,
-                        _mm256_add_ps(_mm256_loadu_ps(h->current + i), _mm256_set1_ps(140.0f)));
+        u[j] = _mm256_mul_ps(vscale, _mm256_loadu_ps(h->u + i));
+        _mm256_store_ps(drive + 8 * j, _mm256_mul_ps(vscale, _mm256_add_ps(
+            _mm256_loadu_ps(h->current + i), _mm256_set1_ps(140.0f))));
     }
     const __m256 k140 = _mm256_set1_ps(140.0f);
     for (int64_t step = start; step < end; step++) {
@@ -617,7 +626,7 @@ nh_block_run_avx2_b(nh_hand *h, nh_block *b, int64_t start, int64_t end, const i
                     _Pragma("GCC unroll 4") for (int jv = 0; jv < B; jv++)
                         _mm256_store_ps(drive + 8 * jv, _mm256_blendv_ps(
                             _mm256_load_ps(drive + 8 * jv),
-                            _mm256_add_ps(_mm256_loadu_ps(row + 8 * jv), k140),
+                            _mm256_mul_ps(vscale, _mm256_add_ps(_mm256_loadu_ps(row + 8 * jv), k140)),
                             _mm256_loadu_ps(lane + 8 * jv)));
                     cur.next[k] = j;
                 }
@@ -640,7 +649,8 @@ nh_block_run_avx2_b(nh_hand *h, nh_block *b, int64_t start, int64_t end, const i
             __m256 fire = _mm256_cmp_ps(vi, _mm256_loadu_ps(vp + 8 * j), _CMP_GE_OQ);
             vi = _mm256_blendv_ps(vi, _mm256_loadu_ps(c + 8 * j), fire);
             ui = _mm256_add_ps(ui, _mm256_and_ps(fire, _mm256_loadu_ps(d + 8 * j)));
-            __m256 hw = _mm256_mul_ps(vh, _mm256_sub_ps(_mm256_load_ps(drive + 8 * j), ui));
+            __m256 hw = _mm256_sub_ps(_mm256_load_ps(drive + 8 * j), ui);
+            if (!S) hw = _mm256_mul_ps(vh, hw);
             vi = _mm256_add_ps(_mm256_mul_ps(_mm256_add_ps(_mm256_mul_ps(k4, vi), k1), vi), hw);
             vi = _mm256_add_ps(_mm256_mul_ps(_mm256_add_ps(_mm256_mul_ps(k4, vi), k1), vi), hw);
             u[j] = _mm256_add_ps(_mm256_mul_ps(_mm256_loadu_ps(decay + 8 * j), ui),
@@ -666,18 +676,24 @@ nh_block_run_avx2_b(nh_hand *h, nh_block *b, int64_t start, int64_t end, const i
     if (!b->failed) b->n_spikes = count;
     _Pragma("GCC unroll 4") for (int j = 0; j < B; j++) {
         _mm256_storeu_ps(h->v + lo + 8 * j, v[j]);
-        _mm256_storeu_ps(h->u + lo + 8 * j, u[j]);
+        _mm256_storeu_ps(h->u + lo + 8 * j, _mm256_mul_ps(_mm256_set1_ps(1.0f / scale), u[j]));
     }
     nh_cursor_finish(&cur, h->current);
 }
 
 __attribute__((target("avx2"))) static void nh_block_run_avx2(nh_hand *h, nh_block *b,
                                                               int64_t start, int64_t end) {
-    switch ((b->hi - b->lo) / 8) {
-    case 1: nh_block_run_avx2_b(h, b, start, end, 1); break;
-    case 2: nh_block_run_avx2_b(h, b, start, end, 2); break;
-    case 3: nh_block_run_avx2_b(h, b, start, end, 3); break;
-    default: nh_block_run_avx2_b(h, b, start, end, 4); break;
+    int e;
+    const int scaled = frexpf(h->h, &e) == 0.5f && e > -60; /* a power of two, 1 / h exact */
+    switch ((b->hi - b->lo) / 8 + 4 * scaled) {
+    case 1: nh_block_run_avx2_b(h, b, start, end, 1, 0); break;
+    case 2: nh_block_run_avx2_b(h, b, start, end, 2, 0); break;
+    case 3: nh_block_run_avx2_b(h, b, start, end, 3, 0); break;
+    case 4: nh_block_run_avx2_b(h, b, start, end, 4, 0); break;
+    case 5: nh_block_run_avx2_b(h, b, start, end, 1, 1); break;
+    case 6: nh_block_run_avx2_b(h, b, start, end, 2, 1); break;
+    case 7: nh_block_run_avx2_b(h, b, start, end, 3, 1); break;
+    default: nh_block_run_avx2_b(h, b, start, end, 4, 1); break;
     }
 }
 #endif
