@@ -385,20 +385,23 @@ def _awkward_ops(seed, duration=1.2):
     return ops
 
 
-@pytest.mark.parametrize("threads", [1, 2])
-@pytest.mark.parametrize("seed", [0, 1])
-def test_streaming_core_follows_the_numpy_statement(seed, threads):
+# dt 1 ms: the kernel keeps u scaled by h = 0.5 (exact); dt 0.3 ms: it does not
+STREAMING_CASES = [(1, 0, 1.0), (2, 0, 1.0), (1, 1, 1.0), (2, 1, 1.0), (1, 0, 0.3), (2, 1, 0.3)]
+
+
+@pytest.mark.parametrize("threads, seed, dt_ms", STREAMING_CASES)
+def test_streaming_core_follows_the_numpy_statement(seed, threads, dt_ms):
     ops = _awkward_ops(seed)
-    encoder = HandEncoder(threads=threads)
+    encoder = HandEncoder(threads=threads, dt_ms=dt_ms)
     got = []
     for op in ops:
         if op[0] == "push":
             encoder.push(*op[1:])
         else:
             spikes = encoder.run_until(op[1])
-            assert np.array_equal(spikes.time_s, spikes.step * 1e-3)
+            assert np.array_equal(spikes.time_s, (spikes.step * dt_ms) * 1e-3)
             got.append((spikes.step, spikes.neuron))
-    expected = _reference_runs(ops)
+    expected = _reference_runs(ops, dt_ms)
     assert len(got) == len(expected)
     for (gs, gn), (es, en) in zip(got, expected):
         assert np.array_equal(gs, es) and np.array_equal(gn, en)
