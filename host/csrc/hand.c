@@ -59,15 +59,18 @@ typedef struct {
     int32_t first, n, n_channels; /* neurons [first, first + n); values per sample */
     double min_interval;          /* T_s, seconds */
     /* the neurons grouped by receptor, SA then RA then thermo: n_sa, n_ra, the rest thermo;
-     * for each, its output column, input channel and gain (unused for thermo) */
+     * for each, its input channel */
     int32_t n_sa, n_ra;
-    int32_t *out, *column;
-    double *gain;
+    int32_t *column;
     int32_t ra_lo, ra_hi;         /* the RA neurons' channels lie in [ra_lo, ra_hi) */
     int32_t has_previous;
     double t_previous;
     double *x_previous;           /* n_channels */
-    double *rate;                 /* scratch: NH_RATE_CHUNK x n_channels */
+    /* a sample's inputs, per channel: |x|, the RA rate and the thermoreceptor current, in a
+     * table of 3 x n_channels; neuron i's current is pick_gain[i] x table[pick[i]] */
+    int32_t *pick;
+    double *pick_gain;
+    double *table;                /* scratch: NH_RATE_CHUNK tables */
     double *tuning;               /* scratch: NH_RATE_CHUNK x thermoreceptors */
     int64_t *q_step;              /* queue: absolute step of each sample, sorted (stable) */
     float *q_current;             /* and its currents, n per sample (q_base + NH_PAD) */
@@ -208,8 +211,9 @@ nh_source_currents_body(const nh_hand *h, nh_source *s, int64_t n, const double 
     const int32_t n_sa = s->n_sa, n_sa_ra = s->n_sa + s->n_ra, n_all = s->n;
     const int32_t n_thermo = n_all - n_sa_ra;
     const int32_t nch = s->n_channels, ra_lo = s->ra_lo, ra_hi = s->ra_hi;
-    const int32_t *restrict o = s->out, *restrict col = s->column;
-    const double *restrict g = s->gain;
+    const int32_t *restrict col = s->column, *restrict pick = s->pick;
+    const double *restrict pick_gain = s->pick_gain;
+    const int32_t width = 3 * nch; /* of a sample's table */
     const double min_interval = s->min_interval, t_max = h->t_max, i_max = h->i_max;
     const double sigma2 = h->sigma2;
     /* the sample before the first: the source's previous one, or the first itself */
@@ -222,7 +226,7 @@ nh_source_currents_body(const nh_hand *h, nh_source *s, int64_t n, const double 
         if (s->n_ra) {
             for (int64_t k = k0; k < k1; k++) {
                 const double *restrict x = values + k * nch;
-                double *restrict rate = s->rate + (k - k0) * nch;
+                double *restrict rate = s->table + (k - k0) * width + nch;
                 double dt = times[k] - t_before;
                 if (!(dt != dt) && !(dt >= min_interval)) dt = min_interval; /* np.maximum */
                 if (dt > 0) {
@@ -248,16 +252,17 @@ nh_source_currents_body(const nh_hand *h, nh_source *s, int64_t n, const double 
         }
         for (int64_t k = k0; k < k1; k++) {
             const double *restrict x = values + k * nch;
-            const double *restrict rate = s->rate + (k - k0) * nch;
             const double *restrict tuning = s->tuning + (k - k0) * n_thermo;
+            double *restrict table = s->table + (k - k0) * width;
             float *restrict row = out + k * n_all;
-            int32_t m = 0;
-            for (; m < n_sa; m++) row[o[m]] = (float)(g[m] * fabs(x[col[m]]));
-            for (; m < n_sa_ra; m++) row[o[m]] = (float)(g[m] * rate[col[m]]);
-            for (; m < n_all; m++) {
-                const double below = i_max * tuning[m - n_sa_ra];
-                row[o[m]] = (float)(x[col[m]] >= t_max ? i_max : below);
+            if (n_sa)
+                for (int32_t j = 0; j < nch; j++) table[j] = fabs(x[j]);
+            for (int32_t m = 0; m < n_thermo; m++) {
+                const double below = i_max * tuning[m];
+                const int32_t j = col[n_sa_ra + m];
+                table[2 * nch + j] = x[j] >= t_max ? i_max : below;
             }
+            for (int32_t i = 0; i < n_all; i++) row[i] = (float)(pick_gain[i] * table[pick[i]]);
         }
     }
     if (s->n_ra && n > 0) {
@@ -978,11 +983,11 @@ void nh_hand_free(nh_hand *h) {
 #endif
     for (int32_t k = 0; k < h->n_sources; k++) {
         nh_source *s = &h->sources[k];
-        free(s->out);
         free(s->column);
-        free(s->gain);
         free(s->x_previous);
-        free(s->rate);
+        free(s->pick);
+        free(s->pick_gain);
+        free(s->table);
         free(s->tuning);
         free(s->q_step);
         free(s->q_base);
@@ -1075,13 +1080,14 @@ nh_hand *nh_hand_new(int32_t n, int32_t n_sources, const int32_t *first, const i
         s->min_interval = min_interval[k];
         if (s->first < 0 || s->n < 0 || s->first + s->n > n || s->n_channels < 0) goto fail;
         size_t m = (size_t)(s->n ? s->n : 1), ch = (size_t)(s->n_channels ? s->n_channels : 1);
-        s->out = malloc(m * sizeof(int32_t));
         s->column = malloc(m * sizeof(int32_t));
-        s->gain = malloc(m * sizeof(double));
         s->x_previous = calloc(ch, sizeof(double));
-        s->rate = calloc(ch * NH_RATE_CHUNK, sizeof(double));
+        s->pick = malloc(m * sizeof(int32_t));
+        s->pick_gain = malloc(m * sizeof(double));
+        s->table = calloc(3 * ch * NH_RATE_CHUNK, sizeof(double));
         s->tuning = calloc(m * NH_RATE_CHUNK, sizeof(double));
-        if (!s->out || !s->column || !s->gain || !s->x_previous || !s->rate || !s->tuning)
+        if (!s->column || !s->x_previous || !s->pick || !s->pick_gain || !s->table ||
+            !s->tuning)
             goto fail;
         s->ra_lo = s->n_channels;
         s->ra_hi = 0;
@@ -1091,9 +1097,9 @@ nh_hand *nh_hand_new(int32_t n, int32_t n_sources, const int32_t *first, const i
                 int32_t kd = kind[at + i], cl = column[at + i];
                 if (cl < 0 || cl >= s->n_channels || kd < NH_SA || kd > NH_THERMO) goto fail;
                 if (kd != want) continue;
-                s->out[m_at] = i;
                 s->column[m_at] = cl;
-                s->gain[m_at] = gain[at + i];
+                s->pick[i] = kd * s->n_channels + cl; /* NH_SA 0, NH_RA 1, NH_THERMO 2 */
+                s->pick_gain[i] = kd == NH_THERMO ? 1.0 : gain[at + i];
                 m_at++;
                 s->n_sa += kd == NH_SA;
                 s->n_ra += kd == NH_RA;
