@@ -50,7 +50,9 @@
 #define NH_BLOCK_NEURONS (8 * NH_BLOCK_VECTORS)
 #define NH_NO_STEP INT64_MAX
 #ifndef NH_HALF
-#define NH_HALF(vectors) ((vectors) / 2) /* the first thread's vectors */
+/* the first thread's vectors: the smaller half, as the first sources' currents are its own
+ * (in the paper's layout, the fingertip's, the most) */
+#define NH_HALF(vectors) ((vectors) / 2)
 #endif
 #define NH_PAD NH_BLOCK_NEURONS /* floats before and after a queue's currents */
 #define NH_RATE_CHUNK 64        /* samples whose RA rates are computed together */
@@ -231,7 +233,8 @@ nh_source_currents_body(const nh_hand *h, nh_source *s, int64_t n, const double 
                 if (!(dt != dt) && !(dt >= min_interval)) dt = min_interval; /* np.maximum */
                 if (dt > 0) {
                     const double per_s = 1.0 / dt;
-                    for (int32_t j = ra_lo; j < ra_hi; j++) rate[j] = fabs(x[j] - before[j]) * per_s;
+                    for (int32_t j = ra_lo; j < ra_hi; j++)
+                        rate[j] = fabs(x[j] - before[j]) * per_s;
                 } else {
                     for (int32_t j = ra_lo; j < ra_hi; j++) rate[j] = 0.0;
                 }
@@ -588,10 +591,14 @@ nh_block_run_avx2_b(nh_hand *h, nh_block *b, int64_t start, int64_t end, const i
      * copies on the stack, which the stack pointer addresses: no register holds a pointer
      * to them, which leaves enough for v and u not to spill */
     __m256 v[NH_BLOCK_VECTORS], u[NH_BLOCK_VECTORS];
-    float drive[NH_BLOCK_NEURONS] __attribute__((aligned(32)));
-    float vp[NH_BLOCK_NEURONS] __attribute__((aligned(32))), c[NH_BLOCK_NEURONS] __attribute__((aligned(32)));
-    float d[NH_BLOCK_NEURONS] __attribute__((aligned(32))), decay[NH_BLOCK_NEURONS] __attribute__((aligned(32)));
-    float gain[NH_BLOCK_NEURONS] __attribute__((aligned(32)));
+#define NH_LANES(name) float name[NH_BLOCK_NEURONS] __attribute__((aligned(32)))
+    NH_LANES(drive);
+    NH_LANES(vp);
+    NH_LANES(c);
+    NH_LANES(d);
+    NH_LANES(decay);
+    NH_LANES(gain);
+#undef NH_LANES
     const float scale = S ? h->h : 1.0f; /* of u, d, the u gain and the drive */
     for (int i = 0; i < 8 * B; i++) {
         vp[i] = h->v_peak[lo + i];
@@ -628,11 +635,12 @@ nh_block_run_avx2_b(nh_hand *h, nh_block *b, int64_t start, int64_t end, const i
                     while (j < s->due && s->q_step[j] <= step);
                     const float *row = s->q_current + (j - 1) * s->n + (lo - s->first);
                     const float *lane = (const float *)(b->lanes + k * NH_BLOCK_NEURONS);
-                    _Pragma("GCC unroll 4") for (int jv = 0; jv < B; jv++)
+                    _Pragma("GCC unroll 4") for (int jv = 0; jv < B; jv++) {
+                        __m256 now = _mm256_add_ps(_mm256_loadu_ps(row + 8 * jv), k140);
                         _mm256_store_ps(drive + 8 * jv, _mm256_blendv_ps(
-                            _mm256_load_ps(drive + 8 * jv),
-                            _mm256_mul_ps(vscale, _mm256_add_ps(_mm256_loadu_ps(row + 8 * jv), k140)),
+                            _mm256_load_ps(drive + 8 * jv), _mm256_mul_ps(vscale, now),
                             _mm256_loadu_ps(lane + 8 * jv)));
+                    }
                     cur.next[k] = j;
                 }
                 if (j < s->due && s->q_step[j] < next) next = s->q_step[j];
