@@ -372,9 +372,11 @@ __attribute__((always_inline)) static inline int64_t
 nh_steps_body(const nh_hand *h, int64_t n, const double *restrict times, int64_t current_step,
               int64_t *restrict out) {
     const double t0 = h->t0, dt = h->dt;
+    const int unit = dt == 1.0; /* dividing by 1 changes nothing: the slow part, left out */
     int64_t late = 0;
     for (int64_t k = 0; k < n; k++) {
-        double x = ceil((times[k] - t0) * 1000.0 / dt - 1e-9);
+        double ms = (times[k] - t0) * 1000.0;
+        double x = ceil((unit ? ms : ms / dt) - 1e-9);
         int64_t step = x >= -9223372036854775808.0 && x < 9223372036854775808.0 ? (int64_t)x
                                                                                  : INT64_MIN;
         late += step < current_step;

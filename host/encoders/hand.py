@@ -121,6 +121,8 @@ TWO_THREADS_MIN = 1000
 _NDARRAY = np.ndarray
 _F64 = np.dtype(np.float64)
 _from_buffer = _ffi.from_buffer
+# the C types, looked up once (from_buffer with a type is faster than with its name)
+_DOUBLES, _INT32S, _INT64S = (_ffi.typeof(t) for t in ("double[]", "int32_t[]", "int64_t[]"))
 
 
 def _as_times(times_s):
@@ -238,10 +240,10 @@ class HandEncoder:
         if not n:
             return
         try:
-            times_p, values_p = _from_buffer("double[]", times_s), _from_buffer("double[]", values)
+            times_p, values_p = _from_buffer(_DOUBLES, times_s), _from_buffer(_DOUBLES, values)
         except ValueError:  # not C-contiguous
-            times_p = _from_buffer("double[]", np.ascontiguousarray(times_s))
-            values_p = _from_buffer("double[]", np.ascontiguousarray(values))
+            times_p = _from_buffer(_DOUBLES, np.ascontiguousarray(times_s))
+            values_p = _from_buffer(_DOUBLES, np.ascontiguousarray(values))
         late = _lib.nh_hand_push(self._c, index, n, times_p, values_p, self.step)
         if late:
             if late < 0:
@@ -262,8 +264,8 @@ class HandEncoder:
         time_s = np.empty(count, dtype=np.float64)
         if count:
             _lib.nh_hand_take(
-                self._c, _from_buffer("int32_t[]", neuron), _from_buffer("int64_t[]", step),
-                _from_buffer("double[]", time_s),
+                self._c, _from_buffer(_INT32S, neuron), _from_buffer(_INT64S, step),
+                _from_buffer(_DOUBLES, time_s),
             )  # fmt: skip
         self.step += n_steps
         return Spikes(neuron, time_s, step)
