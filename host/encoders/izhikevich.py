@@ -23,9 +23,10 @@ with the products and sums of constants rounded to float32 once. The half step i
 textbook v + h (0.04 v^2 + 5 v + 140 - u + I) with v folded into the linear term, which saves
 one of its five operations; it rounds differently from the textbook order, so a spike can
 move by a step where a crossing of v_peak is close (the rates of currents.py's table moved by
-up to 4 spikes/s when this form replaced v + ((h0.04 v + h5) v + hw)). The C extension and `simulate_reference` give the same spikes bit for bit (and
-so does the hand encoder's streaming core, csrc/hand.c, which runs the same operations on
-blocks of neurons, many steps at a time). Neurons start at rest (the stable fixed point for
+up to 4 spikes/s when this form replaced v + ((h0.04 v + h5) v + hw)). The C extension and
+`simulate_reference` give the same spikes bit for bit (and so does the hand encoder's
+streaming core, csrc/hand.c, which runs the same operations on blocks of neurons, many steps
+at a time). Neurons start at rest (the stable fixed point for
 I = 0), so nothing fires before an input arrives.
 
 Parameters from the paper's Table (REFERENCE.md, section 1): SA a 0.02, b 0.2, c -65, d 8;
