@@ -107,6 +107,18 @@ def test_bench_protocol_json(capsys):
     assert result["micropython_heap_bytes_per_frame"] == 0
 
 
+def test_bench_encoders_json(capsys):
+    assert main(["bench", "encoders", "--json", "--seconds", "1"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["c_equals_numpy"] and result["streaming_equals_batch"]
+    for key in ("c_neuron_updates_per_s", "numpy_neuron_updates_per_s", "speedup",
+                "realtime_factor_full_hand", "realtime_factor_full_hand_one_thread"):  # fmt: skip
+        assert result[key] > 0, key
+    split = result["full_hand_us_per_simulated_s"]
+    assert split["push"] > 0 and split["run_until"] > 0
+    assert set(result["realtime_factor_by_chunk_ms"]) == {"20", "100", "1000"}
+
+
 def test_bench_firmware_json(capsys):
     assert main(["bench", "firmware", "--json", "--samples", "2000"]) == 0
     result = json.loads(capsys.readouterr().out)

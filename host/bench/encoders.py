@@ -9,7 +9,8 @@ noise and a warming contact. Both implementations get the same held input curren
 vanishes. The full-hand real-time factor runs the streaming encoder (samples pushed per
 source, then run_until) with chunks of the given length: simulated seconds per wall second,
 with the encoder's default threads (`full_hand_threads`: 2 where two CPUs are free) and,
-side by side, with one thread.
+side by side, with one thread. `full_hand_us_per_simulated_s` splits the headline figure
+(1 s chunks, default threads) into the time in push and in run_until, per simulated second.
 """
 
 import time
@@ -86,20 +87,21 @@ def chunk_streams(streams, duration_s, chunk_s):
 
 
 def _stream(streams, duration_s, chunk_s, threads=None):
+    """(wall s, [Spikes per chunk], s in push, s in run_until) of one streaming pass."""
     encoder = HandEncoder(threads=threads)
     slices = chunk_streams(streams, duration_s, chunk_s)
-
-    def run():
-        out = []
-        for end, chunk in slices:
-            for source, (times, values) in chunk.items():
-                encoder.push(source, times, values)
-            out.append(encoder.run_until(end))
-        return out
-
-    start = time.perf_counter()
-    out = run()
-    return time.perf_counter() - start, out
+    clock = time.perf_counter
+    out, pushing, running = [], 0.0, 0.0
+    start = clock()
+    for end, chunk in slices:
+        t0 = clock()
+        for source, (times, values) in chunk.items():
+            encoder.push(source, times, values)
+        t1 = clock()
+        out.append(encoder.run_until(end))
+        pushing += t1 - t0
+        running += clock() - t1
+    return clock() - start, out, pushing, running
 
 
 def run(args):
@@ -125,11 +127,14 @@ def run(args):
     identical = True
     for chunk_ms in (20, 100, 1000, int(args.seconds * 1000)):
         for out, n_threads in ((factors, None), (factors_one, 1)):
-            wall, parts = min(
+            wall, parts, pushing, running = min(
                 (_stream(streams, args.seconds, chunk_ms / 1000, n_threads) for _ in range(3)),
                 key=lambda r: r[0],
             )
             out[str(chunk_ms)] = round(args.seconds / wall)
+            if chunk_ms == 1000 and n_threads is None:  # where the headline's time goes
+                split = {"push": pushing, "run_until": running}
+                split = {k: round(v / args.seconds * 1e6, 1) for k, v in split.items()}
             identical &= np.array_equal(np.concatenate([p.neuron for p in parts]), batch.neuron)
             identical &= np.array_equal(np.concatenate([p.step for p in parts]), batch.step)
 
@@ -146,6 +151,7 @@ def run(args):
             np.array_equal(c_short[0], ref_spikes[0]) and np.array_equal(c_short[1], ref_spikes[1])
         ),
         "realtime_factor_full_hand": factors["1000"],
+        "full_hand_us_per_simulated_s": split,
         "realtime_factor_by_chunk_ms": factors,
         "full_hand_threads": threads,
         "realtime_factor_full_hand_one_thread": factors_one["1000"],
