@@ -938,20 +938,29 @@ void nh_hand_take(nh_hand *h, int32_t *neuron, int64_t *step, double *time_s) {
         }
         at = h->take_at;
     }
-    if (at) {
-        memset(at, 0, (size_t)(n_steps + 1) * sizeof(int64_t));
+    if (at) { /* locals and restrict: else the stores to the output reload every field */
+        const int64_t run_start = h->run_start;
+        const double t0 = h->t0, dt = h->dt;
+        int64_t *restrict count = at;
+        memset(count, 0, (size_t)(n_steps + 1) * sizeof(int64_t));
         for (int32_t k = 0; k < h->n_blocks; k++) {
-            const nh_block *b = &h->blocks[k];
-            for (int64_t j = 0; j < b->n_spikes; j++) at[b->spike_step[j] - h->run_start + 1]++;
+            const int64_t *restrict st = h->blocks[k].spike_step;
+            const int64_t m = h->blocks[k].n_spikes;
+            for (int64_t j = 0; j < m; j++) count[st[j] - run_start + 1]++;
         }
-        for (int64_t i = 1; i <= n_steps; i++) at[i] += at[i - 1];
+        for (int64_t i = 1; i <= n_steps; i++) count[i] += count[i - 1];
+        int32_t *restrict out_neuron = neuron;
+        int64_t *restrict out_step = step;
+        double *restrict out_time = time_s;
         for (int32_t k = 0; k < h->n_blocks; k++) {
-            const nh_block *b = &h->blocks[k];
-            for (int64_t j = 0; j < b->n_spikes; j++) {
-                int64_t st = b->spike_step[j], o = at[st - h->run_start]++;
-                neuron[o] = b->spike_neuron[j];
-                step[o] = st;
-                time_s[o] = h->t0 + ((double)st * h->dt) * 1e-3;
+            const int64_t *restrict st = h->blocks[k].spike_step;
+            const int32_t *restrict id = h->blocks[k].spike_neuron;
+            const int64_t m = h->blocks[k].n_spikes;
+            for (int64_t j = 0; j < m; j++) {
+                const int64_t s_j = st[j], o = count[s_j - run_start]++;
+                out_neuron[o] = id[j];
+                out_step[o] = s_j;
+                out_time[o] = t0 + ((double)s_j * dt) * 1e-3;
             }
         }
         return;
