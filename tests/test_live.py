@@ -322,3 +322,89 @@ def test_recorder_skips_stopped_trials_and_adds_late_streams(tmp_path):
     with pytest.raises(DatasetError, match="holds no dataset"):
         check_output(tmp_path / "other")
     check_output(out)  # a dataset: recorded into further
+
+
+def _bendlabs_hello(fingers):
+    """A HELLO's sensors and RAW columns for Bend Labs sensors (angle, stretch; 1/64 unit)."""
+    from types import SimpleNamespace
+
+    from shared_protocol.constants import QTY_ANGLE_DEG, QTY_STRETCH_MM
+
+    columns = [(i, q, 1 / 64) for i in range(len(fingers)) for q in (QTY_ANGLE_DEG, QTY_STRETCH_MM)]
+    return SimpleNamespace(sensors=[(0, i, name) for i, name in enumerate(fingers)],
+                           raw_channels=columns, sample_rate_mhz=150000)  # fmt: skip
+
+
+def test_board_calibration_goes_into_the_trials_meta(tmp_path):
+    from neurohand.dataset import open_dataset
+    from neurohand.encoders.trial import stretch_lengths
+    from neurohand.live.recorder import Recorder
+
+    hello = _bendlabs_hello(["thumb", "index", "middle"])
+    board = {"thumb": (0.0, 640.0), "index": (64.0, 704.0)}  # counts: mm x 64
+    rec = Recorder(tmp_path / "rec", "mug:top", 350.0, stretch_calibration=board)
+    t = np.arange(0, 2, 1 / 350)
+    rec.tap("fingertip", t, np.zeros((len(t), 12)), None)
+    ts = np.arange(0, 2, 1 / 150)
+    stretch = np.tile([0.0, 5.0, 0.0, 6.0, 0.0, 2.0], (len(ts), 1))  # mm
+    rec.tap("stretch", ts, stretch, hello)
+    rec.on_event("start", {"window_start_s": 0.0})
+    rec.on_event("final", {"release_s": 1.5})
+    trial = open_dataset(tmp_path / "rec").load(0)
+    assert trial.meta["stretch_calibration_mm"] == {"thumb": [0.0, 10.0], "index": [1.0, 11.0]}
+    assert rec.uncalibrated == ["middle"] and rec.recorded_stretch
+    with pytest.raises(DatasetError, match="'middle' is missing"):
+        stretch_lengths(trial)
+    trial.meta["stretch_calibration_mm"]["middle"] = [0.0, 4.0]
+    _, lengths = stretch_lengths(trial)
+    np.testing.assert_allclose(lengths[0], [0.5, 0.5, 0.5])
+    trial.meta["stretch_calibration_mm"] = [2.0, 2.0]
+    with pytest.raises(DatasetError, match="rest == full"):
+        stretch_lengths(trial)
+    del trial.meta["stretch_calibration_mm"]  # the simulated hand's 0-13 mm
+    np.testing.assert_allclose(stretch_lengths(trial)[1][0], [5 / 13, 6 / 13, 2 / 13])
+
+
+@pytest.mark.parametrize("text, message", [
+    (None, "cannot read"),
+    ("{not json", "is not JSON"),
+    ("[1, 2]", "must map each finger"),
+    ('{"thumb": [0]}', "'thumb' must be [rest, full]"),
+    ('{"thumb": [5, 5]}', "rest == full"),
+])  # fmt: skip
+def test_record_rejects_a_bad_board_calibration(tmp_path, text, message, capsys):
+    path = tmp_path / "calibration.json"
+    if text is not None:
+        path.write_text(text)
+    argv = ["record", "--esp32", "/dev/null", "--optoforce", "/dev/null", "--out",
+            str(tmp_path / "r"), "--label", "mug", "--stretch-calibration", str(path)]  # fmt: skip
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err and not (tmp_path / "r").exists()
+
+
+def test_record_sim_refuses_a_board_calibration(tmp_path, capsys):
+    path = tmp_path / "calibration.json"
+    path.write_text('{"thumb": [0, 640]}')
+    argv = ["record", "--sim", "--out", str(tmp_path / "r"), "--label", "mug",
+            "--stretch-calibration", str(path)]  # fmt: skip
+    assert main(argv) == 2
+    assert "for the real hand" in capsys.readouterr().err
+
+
+def test_record_warns_of_stretch_without_its_calibration(tmp_path, capsys):
+    from types import SimpleNamespace
+
+    from neurohand.cli.record import _warn_calibration
+    from neurohand.live.recorder import Recorder
+
+    hello = _bendlabs_hello(["thumb", "index"])
+    cases = [(None, "no --stretch-calibration"), ({"thumb": (0, 640)}, "no calibration for index")]
+    for calibration, message in cases:
+        rec = Recorder(tmp_path / "rec", "mug", 350.0, stretch_calibration=calibration)
+        args = SimpleNamespace(sim=False, stretch_calibration=calibration and "cal.json")
+        _warn_calibration(args, rec)
+        assert capsys.readouterr().err == ""  # no stretch recorded: nothing to say
+        rec.tap("stretch", np.arange(3) / 150, np.zeros((3, 4)), hello)
+        _warn_calibration(args, rec)
+        assert message in capsys.readouterr().err

@@ -2,11 +2,15 @@
 OBJECT[:POSE]: record labelled grasps into a dataset folder. Trials are found in the grip as
 `neurohand run` finds them; each is written, with the manifest, the moment it ends, so
 killing the recorder (even with SIGKILL) loses at most the trial in progress. A folder with a
-dataset already in it is added to. --sim grasps the labelled object on the simulated hand."""
+dataset already in it is added to. --sim grasps the labelled object on the simulated hand.
+--stretch-calibration gives the board's calibration.json (`mpremote cp :calibration.json .`),
+which goes into every trial's meta, so training encodes the stretch as the board does live."""
+
+import sys
 
 from ..dataset import DatasetError
 from ..layout import FINGERTIP_RATE_HZ
-from ..live.recorder import Recorder, check_output, parse_label
+from ..live.recorder import Recorder, check_output, load_board_calibration, parse_label
 from ..sensors.optoforce import SPEED_333_HZ, rate_hz
 from .common import CliError
 from .run import Printer, add_source_arguments, check_sources, run_live
@@ -21,6 +25,9 @@ def register(subparsers):
     p.add_argument("--trials", type=int, help="stop after this many trials (default: Ctrl-C)")
     p.add_argument("--duration", type=float, help="stop after this many seconds")
     p.add_argument("--seed", type=int, default=5, help="--sim: which grasps")
+    p.add_argument("--stretch-calibration", metavar="FILE",
+                   help="the board's calibration.json (the real hand; without it the trials "
+                   "assume the simulated hand's 0-13 mm)")  # fmt: skip
     p.add_argument("--json", action="store_true", help="print events as JSON lines")
     p.set_defaults(func=run)
 
@@ -32,13 +39,23 @@ def run(args):
         raise CliError(str(error)) from None
     if args.trials is not None and args.trials < 1:
         raise CliError("--trials must be >= 1")
+    calibration = None
+    if args.stretch_calibration is not None:
+        if args.sim:
+            raise CliError(
+                "--stretch-calibration is for the real hand (the simulated one's is known)"
+            )
+        try:
+            calibration = load_board_calibration(args.stretch_calibration)
+        except ValueError as error:
+            raise CliError(str(error)) from None
     check_sources(args)
     try:
         check_output(args.out)
     except DatasetError as error:
         raise CliError(str(error)) from None
     tip_rate = FINGERTIP_RATE_HZ if args.sim else rate_hz(SPEED_333_HZ)
-    recorder = Recorder(args.out, args.label, tip_rate)
+    recorder = Recorder(args.out, args.label, tip_rate, stretch_calibration=calibration)
     printer = Printer(args.json)
 
     def on_event(kind, info):
@@ -61,7 +78,22 @@ def run(args):
         raise CliError("cannot write to %s: %s" % (args.out, error.strerror or error)) from None
     if not args.json:
         print("%d trials recorded into %s" % (len(recorder.written), args.out))
+    _warn_calibration(args, recorder)
     return 0
+
+
+def _warn_calibration(args, recorder):
+    """On stderr: stretch recorded from the real hand without its calibration, or sensors
+    the given file does not name (their trials do not encode until their meta has it)."""
+    if args.sim or not recorder.recorded_stretch:
+        return
+    if args.stretch_calibration is None:
+        print("warning: no --stretch-calibration: the trials assume the simulated hand's "
+              "0-13 mm stretch (README, Calibration)", file=sys.stderr)  # fmt: skip
+    elif recorder.uncalibrated:
+        print("warning: %s has no calibration for %s: add [rest, full] for them to the "
+              "trials' stretch_calibration_mm" % (args.stretch_calibration,
+              ", ".join(recorder.uncalibrated)), file=sys.stderr)  # fmt: skip
 
 
 def _record_sim(args, labels, on_event, done, recorder):

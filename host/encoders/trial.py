@@ -21,6 +21,7 @@ clipped to 255 (uint8).
 
 import numpy as np
 
+from ..dataset.trial import DatasetError
 from ..layout import ACCELERATION, FORCE, TEMPERATURE, Layout
 from .hand import encode_trial
 from .spindle import encode_stretch
@@ -83,12 +84,38 @@ def hand_streams(trial, layout):
     return out
 
 
+SIMULATED_STRETCH_MM = (0.0, 13.0)  # rest and full stretch of the simulated hand's sensors
+
+
+def stretch_calibration(meta, fingers):
+    """(rest, full) arrays, one entry per finger, from a trial's meta "stretch_calibration_mm":
+    [rest, full] for every finger, or {finger: [rest, full]} (`neurohand record
+    --stretch-calibration` writes this from the board's calibration.json), in the stretch
+    stream's units; absent: the simulated hand's 0-13 mm. DatasetError where it is malformed,
+    lacks a finger, or has rest == full."""
+    given = meta.get("stretch_calibration_mm", SIMULATED_STRETCH_MM)
+    pairs = [given.get(f) for f in fingers] if isinstance(given, dict) else [given] * len(fingers)
+    for finger, pair in zip(fingers, pairs):
+        what = "stretch_calibration_mm of finger %r" % finger
+        if pair is None:
+            raise DatasetError("the trial's %s is missing" % what)
+        ok = isinstance(pair, (list, tuple)) and len(pair) == 2
+        if not ok or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in pair):
+            raise DatasetError("the trial's %s must be [rest, full], got %r" % (what, pair))
+        if pair[0] == pair[1]:
+            raise DatasetError("the trial's %s has rest == full (%r)" % (what, pair[0]))
+    rest, full = (np.array([float(p[i]) for p in pairs]) for i in (0, 1))
+    return rest, full
+
+
 def stretch_lengths(trial):
-    """Normalised lengths (n, 5) of the stretch stream, from the trial's calibration
-    (meta "stretch_calibration_mm": [rest, full]; 0-13 mm, the simulated hand's, if absent)."""
+    """Normalised lengths L = (x - rest) / (full - rest), (n, fingers), of the stretch
+    stream's stretch columns ("<finger>.stretch"), with the trial's calibration
+    (stretch_calibration)."""
     stretch = trial.streams["stretch"]
     columns = [i for i, c in enumerate(stretch.channels) if c.endswith(".stretch")]
-    rest, full = trial.meta.get("stretch_calibration_mm", [0.0, 13.0])
+    fingers = [stretch.channels[i][: -len(".stretch")] for i in columns]
+    rest, full = stretch_calibration(trial.meta, fingers)
     return stretch.t, (stretch.values[:, columns] - rest) / (full - rest)
 
 

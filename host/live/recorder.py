@@ -9,8 +9,14 @@ then a rename), so killing the recorder at any moment, SIGKILL included, loses a
 trial in progress: the folder always holds a manifest listing only complete trials. A folder
 that already holds a dataset is added to (the same streams; its label sets grow with new
 labels).
+
+The board's stretch calibration (its calibration.json: {finger: [rest, full]} in raw counts,
+what the firmware's spindle encoder uses) goes into every trial's meta as
+"stretch_calibration_mm" {finger: [rest, full]} in the stretch stream's units (counts x the
+HELLO's scale), so the host encodes recorded stretch as the board encodes it live.
 """
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -32,6 +38,35 @@ def parse_label(text):
             "object_pose": "%s/%s" % (obj, pose) if pose else None, "material": None}  # fmt: skip
 
 
+def load_board_calibration(path):
+    """The board's calibration.json (firmware/calibrate.py writes it; `mpremote cp
+    :calibration.json .` fetches it): {finger: (rest, full)} raw counts. ValueError, naming
+    the file, where it cannot be read or is not that."""
+    try:
+        with open(path) as f:
+            data = json.load(f)
+    except OSError as error:
+        raise ValueError("cannot read %s: %s" % (path, error.strerror or error)) from None
+    except ValueError as error:
+        raise ValueError("%s is not JSON: %s" % (path, error)) from None
+
+    def number(x):
+        return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+    if not isinstance(data, dict) or not data:
+        raise ValueError("%s must map each finger to [rest, full]" % path)
+    for finger, pair in data.items():
+        if not (isinstance(pair, list) and len(pair) == 2 and all(map(number, pair))):
+            raise ValueError(
+                "%s: %r must be [rest, full] raw counts, got %r" % (path, finger, pair)
+            )
+        if pair[0] == pair[1]:
+            raise ValueError(
+                "%s: %r has rest == full: record 'rest' and 'full' again" % (path, finger)
+            )
+    return {finger: (float(a), float(b)) for finger, (a, b) in data.items()}
+
+
 def check_output(out):
     """The folder to record into: new, empty, or holding a dataset (DatasetError if it holds
     something else)."""
@@ -44,7 +79,7 @@ def check_output(out):
 
 class Recorder:
     def __init__(self, out, label, fingertip_rate_hz, layout=None, history_s=30.0, tail_s=0.3,
-                 meta=None):  # fmt: skip
+                 meta=None, stretch_calibration=None):  # fmt: skip
         self.out = Path(out)
         self.labels = parse_label(label)
         self.layout = layout if layout is not None else Layout()
@@ -53,6 +88,8 @@ class Recorder:
         self.meta = dict(meta or {}, source="neurohand record")
         self._samples = {"fingertip": [], "skin": [], "stretch": []}
         self._stretch = None  # (channels, units, rate) from the HELLO
+        self.stretch_calibration = stretch_calibration  # the board's, raw counts
+        self.uncalibrated = []  # stretch sensors the board's calibration does not name
         self._window = None
         self.written = []
         self.writer = None
@@ -73,14 +110,27 @@ class Recorder:
                 parts.pop(0)
 
     def _stretch_columns(self, hello):
-        channels, units = [], []
-        from shared_protocol.constants import QUANTITY_NAMES
+        channels, units, calibration = [], [], {}
+        from shared_protocol.constants import QTY_STRETCH_MM, QUANTITY_NAMES
 
-        for sensor, quantity, _ in hello.raw_channels:
+        for sensor, quantity, scale in hello.raw_channels:
+            name = hello.sensors[sensor][2]
             short, unit = RAW_UNITS.get(QUANTITY_NAMES[quantity], (QUANTITY_NAMES[quantity], ""))
-            channels.append("%s.%s" % (hello.sensors[sensor][2], short))
+            channels.append("%s.%s" % (name, short))
             units.append(unit)
+            if quantity == QTY_STRETCH_MM and self.stretch_calibration is not None:
+                if name in self.stretch_calibration:
+                    calibration[name] = [x * scale for x in self.stretch_calibration[name]]
+                else:
+                    self.uncalibrated.append(name)
+        if self.stretch_calibration is not None:
+            self.meta["stretch_calibration_mm"] = calibration
         return channels, units, hello.sample_rate_mhz / 1000.0
+
+    @property
+    def recorded_stretch(self):
+        """Whether stretch samples (RAW frames) have come in."""
+        return self._stretch is not None
 
     # --- events -----------------------------------------------------------------------------
 
