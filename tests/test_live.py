@@ -408,3 +408,25 @@ def test_record_warns_of_stretch_without_its_calibration(tmp_path, capsys):
         rec.tap("stretch", np.arange(3) / 150, np.zeros((3, 4)), hello)
         _warn_calibration(args, rec)
         assert message in capsys.readouterr().err
+
+
+def test_a_cord_sensors_volts_are_its_length(tmp_path):
+    from types import SimpleNamespace
+
+    from neurohand.dataset import open_dataset
+    from neurohand.encoders.trial import stretch_lengths
+    from neurohand.live.recorder import Recorder
+    from shared_protocol.constants import QTY_VOLT
+
+    hello = SimpleNamespace(sensors=[(1, 0, "ring")], raw_channels=[(0, QTY_VOLT, 0.000125)],
+                            sample_rate_mhz=150000)  # fmt: skip
+    rec = Recorder(tmp_path / "rec", "mug", 350.0, stretch_calibration={"ring": (800, 16800)})
+    t = np.arange(0, 2, 1 / 350)
+    rec.tap("fingertip", t, np.zeros((len(t), 12)), None)
+    rec.tap("stretch", t, np.full((len(t), 1), 1.1), hello)  # V: halfway
+    rec.on_event("start", {"window_start_s": 0.0})
+    rec.on_event("final", {"release_s": 1.5})
+    trial = open_dataset(tmp_path / "rec").load(0)
+    assert trial.streams["stretch"].channels == ["ring.volt"]
+    np.testing.assert_allclose(trial.meta["stretch_calibration_mm"]["ring"], [0.1, 2.1])
+    np.testing.assert_allclose(stretch_lengths(trial)[1], 0.5, rtol=1e-6)

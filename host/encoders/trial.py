@@ -108,13 +108,16 @@ def stretch_calibration(meta, fingers):
     return rest, full
 
 
+LENGTH_COLUMNS = (".stretch", ".volt")  # a Bend Labs sensor's stretch (mm), a cord's volts
+
+
 def stretch_lengths(trial):
     """Normalised lengths L = (x - rest) / (full - rest), (n, fingers), of the stretch
-    stream's stretch columns ("<finger>.stretch"), with the trial's calibration
-    (stretch_calibration)."""
+    stream's length columns ("<finger>.stretch", or "<finger>.volt" for a resistive cord),
+    with the trial's calibration (stretch_calibration)."""
     stretch = trial.streams["stretch"]
-    columns = [i for i, c in enumerate(stretch.channels) if c.endswith(".stretch")]
-    fingers = [stretch.channels[i][: -len(".stretch")] for i in columns]
+    columns = [i for i, c in enumerate(stretch.channels) if c.endswith(LENGTH_COLUMNS)]
+    fingers = [stretch.channels[i].rsplit(".", 1)[0] for i in columns]
     rest, full = stretch_calibration(trial.meta, fingers)
     return stretch.t, (stretch.values[:, columns] - rest) / (full - rest)
 

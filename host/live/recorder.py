@@ -13,7 +13,8 @@ labels).
 The board's stretch calibration (its calibration.json: {finger: [rest, full]} in raw counts,
 what the firmware's spindle encoder uses) goes into every trial's meta as
 "stretch_calibration_mm" {finger: [rest, full]} in the stretch stream's units (counts x the
-HELLO's scale), so the host encodes recorded stretch as the board encodes it live.
+HELLO's scale: mm for a Bend Labs sensor, V for a cord), so the host encodes recorded stretch
+as the board encodes it live.
 """
 
 import json
@@ -111,14 +112,15 @@ class Recorder:
 
     def _stretch_columns(self, hello):
         channels, units, calibration = [], [], {}
-        from shared_protocol.constants import QTY_STRETCH_MM, QUANTITY_NAMES
+        from shared_protocol.constants import QTY_STRETCH_MM, QTY_VOLT, QUANTITY_NAMES
 
         for sensor, quantity, scale in hello.raw_channels:
             name = hello.sensors[sensor][2]
             short, unit = RAW_UNITS.get(QUANTITY_NAMES[quantity], (QUANTITY_NAMES[quantity], ""))
             channels.append("%s.%s" % (name, short))
             units.append(unit)
-            if quantity == QTY_STRETCH_MM and self.stretch_calibration is not None:
+            length = quantity in (QTY_STRETCH_MM, QTY_VOLT)  # a Bend Labs sensor, a cord
+            if length and self.stretch_calibration is not None:
                 if name in self.stretch_calibration:
                     calibration[name] = [x * scale for x in self.stretch_calibration[name]]
                 else:
