@@ -353,14 +353,15 @@ def test_board_calibration_goes_into_the_trials_meta(tmp_path):
     trial = open_dataset(tmp_path / "rec").load(0)
     assert trial.meta["stretch_calibration_mm"] == {"thumb": [0.0, 10.0], "index": [1.0, 11.0]}
     assert rec.uncalibrated == ["middle"] and rec.recorded_stretch
-    with pytest.raises(DatasetError, match="'middle' is missing"):
+    with pytest.raises(DatasetError, match="of 'middle' is missing"):
         stretch_lengths(trial)
     trial.meta["stretch_calibration_mm"]["middle"] = [0.0, 4.0]
     _, lengths = stretch_lengths(trial)
     np.testing.assert_allclose(lengths[0], [0.5, 0.5, 0.5])
-    trial.meta["stretch_calibration_mm"] = [2.0, 2.0]
-    with pytest.raises(DatasetError, match="rest == full"):
-        stretch_lengths(trial)
+    for bad, message in (([2.0, 2.0], "rest == full"), (5, "must be \\[rest, full\\]")):
+        trial.meta["stretch_calibration_mm"] = bad
+        with pytest.raises(DatasetError, match=message):
+            stretch_lengths(trial)
     del trial.meta["stretch_calibration_mm"]  # the simulated hand's 0-13 mm
     np.testing.assert_allclose(stretch_lengths(trial)[1][0], [5 / 13, 6 / 13, 2 / 13])
 
@@ -370,6 +371,7 @@ def test_board_calibration_goes_into_the_trials_meta(tmp_path):
     ("{not json", "is not JSON"),
     ("[1, 2]", "must map each finger"),
     ('{"thumb": [0]}', "'thumb' must be [rest, full]"),
+    ('{"thumb": [0, true]}', "'thumb' must be [rest, full]"),
     ('{"thumb": [5, 5]}', "rest == full"),
 ])  # fmt: skip
 def test_record_rejects_a_bad_board_calibration(tmp_path, text, message, capsys):

@@ -87,6 +87,18 @@ def hand_streams(trial, layout):
 SIMULATED_STRETCH_MM = (0.0, 13.0)  # rest and full stretch of the simulated hand's sensors
 
 
+def calibration_problem(pair):
+    """What is wrong with a finger's calibration [rest, full] (None: nothing)."""
+    pair_ok = isinstance(pair, (list, tuple)) and len(pair) == 2
+    if not pair_ok or not all(
+        isinstance(x, (int, float)) and not isinstance(x, bool) for x in pair
+    ):
+        return "must be [rest, full], got %r" % (pair,)
+    if pair[0] == pair[1]:
+        return "has rest == full (%r)" % (pair[0],)
+    return None
+
+
 def stretch_calibration(meta, fingers):
     """(rest, full) arrays, one entry per finger, from a trial's meta "stretch_calibration_mm":
     [rest, full] for every finger, or {finger: [rest, full]} (`neurohand record
@@ -96,14 +108,9 @@ def stretch_calibration(meta, fingers):
     given = meta.get("stretch_calibration_mm", SIMULATED_STRETCH_MM)
     pairs = [given.get(f) for f in fingers] if isinstance(given, dict) else [given] * len(fingers)
     for finger, pair in zip(fingers, pairs):
-        what = "stretch_calibration_mm of finger %r" % finger
-        if pair is None:
-            raise DatasetError("the trial's %s is missing" % what)
-        ok = isinstance(pair, (list, tuple)) and len(pair) == 2
-        if not ok or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in pair):
-            raise DatasetError("the trial's %s must be [rest, full], got %r" % (what, pair))
-        if pair[0] == pair[1]:
-            raise DatasetError("the trial's %s has rest == full (%r)" % (what, pair[0]))
+        problem = "is missing" if pair is None else calibration_problem(pair)
+        if problem:
+            raise DatasetError("the trial's stretch_calibration_mm of %r %s" % (finger, problem))
     rest, full = (np.array([float(p[i]) for p in pairs]) for i in (0, 1))
     return rest, full
 

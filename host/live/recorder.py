@@ -25,6 +25,7 @@ import numpy as np
 from ..dataset import DatasetError, Stream, Trial
 from ..dataset.labels import PAPER_LABEL_SETS
 from ..dataset.manifest import MANIFEST, DatasetWriter, open_dataset
+from ..encoders.trial import calibration_problem
 from ..layout import SKIN_RATE_HZ, SKIN_STREAM_CHANNELS, SKIN_STREAM_UNITS, Layout
 
 RAW_UNITS = {"angle_deg": ("angle", "deg"), "stretch_mm": ("stretch", "mm"), "volt": ("volt", "V")}
@@ -51,19 +52,13 @@ def load_board_calibration(path):
     except ValueError as error:
         raise ValueError("%s is not JSON: %s" % (path, error)) from None
 
-    def number(x):
-        return isinstance(x, (int, float)) and not isinstance(x, bool)
-
     if not isinstance(data, dict) or not data:
-        raise ValueError("%s must map each finger to [rest, full]" % path)
+        raise ValueError("%s must map each finger to [rest, full] raw counts" % path)
     for finger, pair in data.items():
-        if not (isinstance(pair, list) and len(pair) == 2 and all(map(number, pair))):
+        problem = calibration_problem(pair)
+        if problem:
             raise ValueError(
-                "%s: %r must be [rest, full] raw counts, got %r" % (path, finger, pair)
-            )
-        if pair[0] == pair[1]:
-            raise ValueError(
-                "%s: %r has rest == full: record 'rest' and 'full' again" % (path, finger)
+                "%s: %r %s (firmware/calibrate.py records them)" % (path, finger, problem)
             )
     return {finger: (float(a), float(b)) for finger, (a, b) in data.items()}
 
