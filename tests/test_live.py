@@ -432,3 +432,23 @@ def test_a_cord_sensors_volts_are_its_length(tmp_path):
     assert trial.streams["stretch"].channels == ["ring.volt"]
     np.testing.assert_allclose(trial.meta["stretch_calibration_mm"]["ring"], [0.1, 2.1])
     np.testing.assert_allclose(stretch_lengths(trial)[1], 0.5, rtol=1e-6)
+
+
+def test_train_names_the_trial_whose_calibration_lacks_a_finger(tmp_path, capsys):
+    from neurohand.live.recorder import Recorder
+
+    fingers = ["thumb", "index", "middle", "ring", "little"]
+    hello = _bendlabs_hello(fingers)
+    board = {f: (0.0, 640.0) for f in fingers[:4]}  # no "little"
+    for label in ("mug:top", "banana:top"):
+        rec = Recorder(tmp_path / "rec", label, 350.0, stretch_calibration=board)
+        t, ts = np.arange(0, 2, 1 / 350), np.arange(0, 2, 1 / 150)
+        rec.tap("fingertip", t, np.zeros((len(t), 12)), None)
+        rec.tap("stretch", ts, np.zeros((len(ts), 10)), hello)
+        rec.on_event("start", {"window_start_s": 0.0})
+        rec.on_event("final", {"release_s": 1.5})
+    argv = ["train", "--data", str(tmp_path / "rec"), "--out", str(tmp_path / "m.pt"),
+            "--epochs", "1"]  # fmt: skip
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "trial-00001.npz" in err and "'little' is missing" in err and "Traceback" not in err

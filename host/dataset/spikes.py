@@ -152,8 +152,13 @@ def _encode_one(args):
     path, index, seed = args
     from .manifest import open_dataset  # in the worker process
 
-    trial = open_dataset(path).load(index)
-    neuron, time_s = trial_encoding.trial_spikes(trial, seed=seed)
+    dataset = open_dataset(path)
+    trial = dataset.load(index)
+    try:
+        neuron, time_s = trial_encoding.trial_spikes(trial, seed=seed)
+    except DatasetError as error:  # what the trial's meta gets wrong: name its file
+        raise DatasetError("%s: %s" % (dataset.path / dataset.manifest["trials"][index]["file"],
+                                       error)) from None  # fmt: skip
     return neuron.astype(np.int32), time_s, trial.duration_s
 
 
