@@ -39,16 +39,7 @@ def run(args):
         raise CliError(str(error)) from None
     if args.trials is not None and args.trials < 1:
         raise CliError("--trials must be >= 1")
-    calibration = None
-    if args.stretch_calibration is not None:
-        if args.sim:
-            raise CliError(
-                "--stretch-calibration is for the real hand (the simulated one's is known)"
-            )
-        try:
-            calibration = load_board_calibration(args.stretch_calibration)
-        except ValueError as error:
-            raise CliError(str(error)) from None
+    calibration = _board_calibration(args)
     check_sources(args)
     try:
         check_output(args.out)
@@ -80,6 +71,18 @@ def run(args):
         print("%d trials recorded into %s" % (len(recorder.written), args.out))
     _warn_calibration(args, recorder)
     return 0
+
+
+def _board_calibration(args):
+    """The board's stretch calibration of --stretch-calibration (None without it)."""
+    if args.stretch_calibration is None:
+        return None
+    if args.sim:
+        raise CliError("--stretch-calibration is for the real hand (the simulated one's is known)")
+    try:
+        return load_board_calibration(args.stretch_calibration)
+    except ValueError as error:
+        raise CliError(str(error)) from None
 
 
 def _warn_calibration(args, recorder):

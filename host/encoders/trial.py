@@ -111,8 +111,7 @@ def stretch_calibration(meta, fingers):
         problem = "is missing" if pair is None else calibration_problem(pair)
         if problem:
             raise DatasetError("the trial's stretch_calibration_mm of %r %s" % (finger, problem))
-    rest, full = (np.array([float(p[i]) for p in pairs]) for i in (0, 1))
-    return rest, full
+    return tuple(np.array([float(p[i]) for p in pairs]) for i in (0, 1))
 
 
 LENGTH_COLUMNS = (".stretch", ".volt")  # a Bend Labs sensor's stretch (mm), a cord's volts
