@@ -13,7 +13,7 @@ from neurohand.cli import main
 from neurohand.dataset import DatasetError, open_dataset
 from neurohand.dataset.spikes import SpikeTensor, encode_dataset, load_spikes, save_spikes
 from neurohand.encoders.trial import bin_spikes, input_neurons, select, trial_spikes
-from neurohand.snn import SpikingClassifier
+from neurohand.snn import SpikingClassifier, Stepper, input_gains
 from neurohand.training import modelfile
 from neurohand.training.data import Source
 from neurohand.training.estimator import Classifier
@@ -192,6 +192,65 @@ def test_model_file_round_trip_without_pickle(tmp_path):
     torch.save({"format": "something else"}, tmp_path / "other.pt")
     with pytest.raises(modelfile.ModelFileError, match="not a neurohand-model"):
         modelfile.load(tmp_path / "other.pt")
+
+
+def test_input_gains_equalise_the_channels_mean_drive():
+    X = np.zeros((10, 3, 100), dtype=np.float32)
+    X[:, 0] = 4.0  # fires all the time
+    X[:, 1, ::10] = 1.0  # a tenth of the bins
+    g = input_gains(X).numpy()  # channel 2 never fires: gain 1
+    mean = (4.0 + 0.1 + 0.0) / 3
+    np.testing.assert_allclose(g, [mean / 4.0, mean / 0.1, 1.0], rtol=1e-6)
+    np.testing.assert_allclose((X.mean(axis=(0, 2)) * g)[:2], [mean, mean], rtol=1e-6)
+    X[:, 1] = 0.0
+    X[0, 1, 0] = 1.0  # one spike in 1,000 bins: the gain stops at the limit
+    assert input_gains(X)[1] == 64.0
+
+
+def test_input_gain_is_folded_into_the_first_weights_and_streams():
+    """The gains scale the first block's weight columns (what NIR export and a chip see),
+    equal to scaling the inputs, and the streaming network uses them too."""
+    torch.manual_seed(1)
+    net = SpikingClassifier(6, 3, hidden=(16,), input_gain=True)
+    plain = SpikingClassifier(6, 3, hidden=(16,))
+    plain.load_state_dict(net.state_dict(), strict=False)
+    gain = torch.tensor([0.5, 1.0, 2.0, 4.0, 8.0, 16.0])
+    net.set_input_gain(gain)
+    torch.testing.assert_close(net.blocks[0].synapse.weight,
+                               plain.blocks[0].synapse.linear.weight * gain)  # fmt: skip
+    assert net.blocks[1].synapse.input_gain is None
+    x = (torch.rand(2, 6, 40) < 0.3).float()
+    with torch.no_grad():
+        torch.testing.assert_close(net(x), plain(x * gain[:, None]), rtol=0, atol=0)
+        stepper = Stepper(net)
+        chunks = [stepper.run(x[..., k : k + 7]) for k in range(0, 40, 7)]
+    torch.testing.assert_close(torch.cat(chunks, dim=-1), net(x), rtol=0, atol=0)
+    with pytest.raises(ValueError, match="without input_gain"):
+        plain.set_input_gain(gain)
+
+
+def test_fit_sets_the_input_gains_from_the_training_part_and_files_keep_them(tmp_path):
+    X, y = _separable()
+    X[:, 5] += 3.0  # a channel that always fires
+    clf = Classifier("snn", epochs=2, settings=TINY_SNN, val_fraction=0.25).fit(X, y)
+    assert clf.batch_size_ == 8 and clf.settings_["input_gain"] is True
+    gain = clf.network_.blocks[0].synapse.input_gain
+    X_train = clf._split(X, y)[0]
+    torch.testing.assert_close(gain, input_gains(X_train))
+    assert gain[5] < 0.5 < gain[0]
+    path = tmp_path / "m.pt"
+    spec = {"input": "spikes", "bin_ms": 20.0, "sensors": "all", "bins": 30}
+    d = modelfile.to_dict(clf, ["a", "b", "c"], "object", spec, ["ch%d" % i for i in range(6)])
+    modelfile.save(path, d)
+    _, back = modelfile.load(path)
+    torch.testing.assert_close(back.network_.blocks[0].synapse.input_gain, gain)
+    np.testing.assert_array_equal(back.predict(X), clf.predict(X))
+    # a file written before input gains existed loads as the network it was
+    d["settings"] = {k: v for k, v in d["settings"].items() if k != "input_gain"}
+    d["state_dict"] = {k: v for k, v in d["state_dict"].items() if "input_gain" not in k}
+    modelfile.save(path, d)
+    _, old = modelfile.load(path)
+    assert old.network_.blocks[0].synapse.input_gain is None
 
 
 def test_plan_covers_table_one_and_the_ablation():

@@ -8,7 +8,13 @@ from ..dataset import DatasetError
 from ..encoders.trial import SENSOR_SETS
 from ..training import modelfile
 from ..training.data import TASKS, Source
-from ..training.estimator import DEFAULT_EPOCHS, DEFAULT_LEARNING_RATE, DEFAULT_PATIENCE, Classifier
+from ..training.estimator import (
+    DEFAULT_BATCH_SIZE,
+    DEFAULT_EPOCHS,
+    DEFAULT_LEARNING_RATE,
+    DEFAULT_PATIENCE,
+    Classifier,
+)
 from ..training.networks import MODEL_KINDS
 from .common import CliError, LazyBar, output_path, print_json
 
@@ -33,7 +39,11 @@ def add_training_arguments(p):
         help="Adam's learning rate (%s)"
         % ", ".join("%s %g" % kv for kv in DEFAULT_LEARNING_RATE.items()),
     )
-    p.add_argument("--batch-size", type=int, default=32)
+    p.add_argument(
+        "--batch-size",
+        type=int,
+        help="samples per step (%s)" % ", ".join("%s %d" % kv for kv in DEFAULT_BATCH_SIZE.items()),
+    )
     p.add_argument(
         "--patience",
         type=int,
@@ -58,7 +68,7 @@ def add_training_arguments(p):
 
 
 def check_training_arguments(args):
-    if args.epochs < 1 or args.batch_size < 1 or args.patience < 1:
+    if args.epochs < 1 or (args.batch_size or 1) < 1 or args.patience < 1:
         raise CliError("--epochs, --batch-size and --patience must be >= 1")
     if args.lr is not None and not args.lr > 0:
         raise CliError("--lr must be > 0")

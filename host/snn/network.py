@@ -14,7 +14,12 @@ first show at the output at step t + 5). The prediction is the output neuron wit
 most spikes (argmax of the counts; ties go to the lowest index).
 
 Blocks also run on a carried state (u, v, last spikes) for streaming (stream.py).
-Options (off by default): 8-bit weights, learnable decays, lava-dl's fixed-point neurons.
+Options (off by default): 8-bit weights, learnable decays, lava-dl's fixed-point neurons,
+and per-input gains of the first block (synapse.py), which input_gains() sets from training
+data so that every input channel has the same mean drive:
+
+    g_i = clip(mean_k m_k / m_i, 1/64, 64)      m_i: channel i's mean count per bin
+                                                 (g_i = 1 for a channel that never fires)
 """
 
 import torch
@@ -34,11 +39,21 @@ def delay_shift(s, last=None):
     return torch.cat([first, st[:, :-1]], dim=1).transpose(1, 2)
 
 
+GAIN_LIMIT = 64.0  # a channel seen firing a handful of times must not get a huge gain
+
+
+def input_gains(counts):
+    """g (channels,) float32 from training inputs (samples, channels, bins): see above."""
+    m = torch.as_tensor(counts, dtype=torch.float64).mean(dim=(0, 2))
+    g = torch.where(m > 0, m.mean() / m.clamp_min(1e-30), torch.ones_like(m))
+    return g.clamp(1.0 / GAIN_LIMIT, GAIN_LIMIT).to(torch.float32)
+
+
 class DenseBlock(torch.nn.Module):
     def __init__(self, n_in, n_out, params=PAPER, quantize_weights=False, learn_decays=False,
-                 delay=True, backend="auto", fixed_point=False):  # fmt: skip
+                 delay=True, backend="auto", fixed_point=False, input_gain=False):  # fmt: skip
         super().__init__()
-        self.synapse = Dense(n_in, n_out, quantize=quantize_weights)
+        self.synapse = Dense(n_in, n_out, quantize=quantize_weights, input_gain=input_gain)
         self.neuron = CubaNeuron(params, learn_decays, backend, fixed_point)
         self.delay = delay
 
@@ -60,17 +75,26 @@ class SpikingClassifier(torch.nn.Module):
     learnable shared decays per layer (cuba.CubaNeuron), off by default; backend: "auto" (C
     kernel for CPU float32, torch loops otherwise), "c" or "torch"; fixed_point: lava-dl's
     integer neurons (fixed.py; inference only; with quantize_weights the synapse sums are
-    exact in its 1/4096 units, as lava-dl pairs them)."""
+    exact in its 1/4096 units, as lava-dl pairs them); input_gain: per-input gains of the
+    first block (all 1 until set_input_gain)."""
 
     def __init__(self, n_inputs, n_classes, hidden=PAPER_HIDDEN, params=PAPER,
                  quantize_weights=False, learn_decays=False, backend="auto",
-                 fixed_point=False):  # fmt: skip
+                 fixed_point=False, input_gain=False):  # fmt: skip
         super().__init__()
         sizes = [n_inputs, *hidden, n_classes]
         self.blocks = torch.nn.ModuleList(
-            DenseBlock(a, b, params, quantize_weights, learn_decays, True, backend, fixed_point)
-            for a, b in zip(sizes[:-1], sizes[1:])
-        )
+            DenseBlock(a, b, params, quantize_weights, learn_decays, True, backend, fixed_point,
+                       input_gain=input_gain and k == 0)
+            for k, (a, b) in enumerate(zip(sizes[:-1], sizes[1:]))
+        )  # fmt: skip
+
+    def set_input_gain(self, gain):
+        """Set the first block's per-input gains (the network must have input_gain=True)."""
+        buffer = self.blocks[0].synapse.input_gain
+        if buffer is None:
+            raise ValueError("this network was built without input_gain")
+        buffer.copy_(torch.as_tensor(gain, dtype=buffer.dtype))
 
     def forward(self, x):
         """Input spikes (batch, n_inputs, time) -> output spikes (batch, n_classes, time)."""

@@ -13,6 +13,16 @@ quantize=True applies lava-dl's default weight format (neuron.quantize_8bit with
 
 with a straight-through gradient for the rounding (the clamp passes no gradient outside its
 range, as in lava-dl). Off by default here: the paper trains on a GPU without saying.
+
+input_gain=True gives the synapse a fixed gain g_i per input (a buffer, set by the trainer
+from the training data: network.input_gains), folded into the weights the forward uses:
+
+    W_eff[j, i] = W[j, i] g_i          (then quantised, when quantize is on)
+
+so the block still takes the raw spike counts, and what a neuromorphic target receives is
+one ordinary weight matrix (nir_export reads `weight`). It preconditions the first layer:
+inputs that fire 50 times more often than others no longer dominate its drive at the start
+of training, nor the size of its weight updates.
 """
 
 import torch
@@ -38,15 +48,21 @@ def quantize_8bit(weight):
 
 
 class Dense(torch.nn.Module):
-    def __init__(self, n_in, n_out, quantize=False):
+    def __init__(self, n_in, n_out, quantize=False, input_gain=False):
         super().__init__()
         self.linear = torch.nn.Linear(n_in, n_out, bias=False)
         self.quantize = quantize
+        if input_gain:
+            self.register_buffer("input_gain", torch.ones(n_in))
+        else:
+            self.input_gain = None
 
     @property
     def weight(self):
-        """The weights the forward uses (quantised when quantize is on)."""
+        """The weights the forward uses: W diag(g), quantised when quantize is on."""
         w = self.linear.weight
+        if self.input_gain is not None:
+            w = w * self.input_gain
         return quantize_8bit(w) if self.quantize else w
 
     def forward(self, x):

@@ -5,7 +5,7 @@ training samples (val_fraction) is held out for validation; after each epoch the
 accuracy decides: the best epoch's weights are kept (and written to `checkpoint`, if given),
 and training stops after `patience` epochs without improvement or at `epochs`. With
 val_fraction 0 every epoch counts as the best (no early stopping). The baselines'
-standardiser is fitted on the training part only.
+standardiser and the SNN's input gains are fitted on the training part only.
 
 Inputs X are numpy float32: (samples, channels, bins) spike counts for the SNN, (samples,
 time, channels) raw values for the baselines (data.py prepares both). Everything is seeded:
@@ -20,15 +20,20 @@ import torch
 from sklearn.model_selection import train_test_split
 
 from ..baselines.inputs import Standardizer
+from ..snn import input_gains
 from . import networks
 
 DEFAULT_LEARNING_RATE = {"snn": 1e-3, "lstm": 1e-3, "transformer": 1e-3}
+# The SNN takes four times as many (smaller) steps per epoch: at batch 32 it is still far
+# from converged when the baselines level off (docs/evaluation/snn-recipe); the baselines
+# keep 32, where they train fastest per second on a CPU.
+DEFAULT_BATCH_SIZE = {"snn": 8, "lstm": 32, "transformer": 32}
 DEFAULT_EPOCHS = 12
 DEFAULT_PATIENCE = 4
 
 
 class Classifier:
-    def __init__(self, model="snn", epochs=DEFAULT_EPOCHS, learning_rate=None, batch_size=32,
+    def __init__(self, model="snn", epochs=DEFAULT_EPOCHS, learning_rate=None, batch_size=None,
                  val_fraction=0.15, patience=DEFAULT_PATIENCE, seed=0, settings=None, progress=None,
                  checkpoint=None, device="cpu"):  # fmt: skip
         self.model = model
@@ -47,7 +52,7 @@ class Classifier:
 
     def _check_params(self):
         networks.check_kind(self.model)
-        if self.epochs < 1 or self.batch_size < 1:
+        if self.epochs < 1 or (self.batch_size is not None and self.batch_size < 1):
             raise ValueError("epochs and batch_size must be >= 1")
         if not 0 <= self.val_fraction < 1:
             raise ValueError("val_fraction must be in [0, 1)")
@@ -74,6 +79,7 @@ class Classifier:
         self.settings_ = networks.settings_for(self.model, self.settings)
         rate = self.learning_rate or DEFAULT_LEARNING_RATE[self.model]
         self.learning_rate_ = rate
+        self.batch_size_ = self.batch_size or DEFAULT_BATCH_SIZE[self.model]
         torch.manual_seed(self.seed)
         X_train, X_val, y_train, y_val = self._split(X, y)
         self.standardizer_ = None
@@ -82,6 +88,8 @@ class Classifier:
         n_inputs = X.shape[1] if self.model == "snn" else X.shape[2]
         self.n_inputs_ = int(n_inputs)
         self.network_ = networks.build(self.model, n_inputs, self.n_classes_, self.settings_)
+        if self.model == "snn" and self.settings_.get("input_gain"):
+            self.network_.set_input_gain(input_gains(X_train))
         self.network_.to(self._torch_device())
         optimizer = torch.optim.Adam(self.network_.parameters(), lr=rate)
         train_t = torch.from_numpy(self._prepare(X_train))
@@ -131,8 +139,8 @@ class Classifier:
         self.network_.train()
         order = generator.permutation(len(y))
         total, correct = 0.0, 0
-        for start in range(0, len(order), self.batch_size):
-            idx = order[start : start + self.batch_size]
+        for start in range(0, len(order), self.batch_size_):
+            idx = order[start : start + self.batch_size_]
             device = next(self.network_.parameters()).device
             labels = torch.from_numpy(y[idx]).to(device)
             output = self.network_(X[idx].to(device))

@@ -65,7 +65,7 @@ def run_one(source, model, task, sensors, train, test, seed, options, progress=N
     t0 = time.perf_counter()
     classifier = Classifier(
         model, epochs=options["epochs"], learning_rate=options.get("learning_rate"),
-        batch_size=options.get("batch_size", 32),
+        batch_size=options.get("batch_size"),
         patience=options.get("patience", DEFAULT_PATIENCE), seed=seed, progress=progress,
         device=options.get("device", "cpu"),
     )  # fmt: skip

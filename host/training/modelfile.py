@@ -51,6 +51,7 @@ def to_dict(classifier, classes, task, inputs_spec, channels):
             "epochs_run": len(classifier.history_),
             "best_epoch": getattr(classifier, "best_epoch_", None),
             "learning_rate": classifier.learning_rate_,
+            "batch_size": classifier.batch_size_,
             "seed": classifier.seed,
             "history": classifier.history_,
         },
@@ -97,8 +98,9 @@ def load(path):
 
 
 def _classifier(d):
-    c = Classifier(d["model"], settings=d["settings"])
-    c.settings_ = networks.settings_for(d["model"], d["settings"])
+    settings = dict(networks.LEGACY_SETTINGS[networks.check_kind(d["model"])], **d["settings"])
+    c = Classifier(d["model"], settings=settings)
+    c.settings_ = networks.settings_for(d["model"], settings)
     c.n_inputs_, c.n_classes_ = int(d["n_inputs"]), int(d["n_classes"])
     c.network_ = networks.build(d["model"], c.n_inputs_, c.n_classes_, c.settings_)
     c.network_.load_state_dict(d["state_dict"])

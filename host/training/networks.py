@@ -26,9 +26,14 @@ MODEL_KINDS = ("snn", "lstm", "transformer")
 # the steps); grasping has little information above a few Hz. The Transformer trains without
 # dropout: on a CPU, drawing the attention dropout masks took 60 % of its forward time, and
 # early stopping on the validation split guards against over-fitting instead.
+#
+# The SNN's input_gain (snn/network.py input_gains, fitted on the training part): without it
+# the ten spindle afferents, which fire all the time (about 4 spikes per 40 ms bin against
+# 0.01-0.24 for the receptors of touch), dominate the first layer's drive; with it the
+# network learns several times faster per epoch (docs/evaluation/snn-recipe).
 DEFAULT_SETTINGS = {
     "snn": {"hidden": [128, 256, 512, 64], "neuron": dataclasses.asdict(CubaParams()),
-            "quantize_weights": False},
+            "quantize_weights": False, "input_gain": True},
     "lstm": {"hidden": 128, "layers": 2, "downsample": 16},
     "transformer": {"d_model": 64, "heads": 4, "layers": 4, "feedforward": 256,
                     "dropout": 0.0, "downsample": 16},
@@ -39,6 +44,10 @@ def check_kind(kind):
     if kind not in MODEL_KINDS:
         raise ValueError("unknown model %r (one of %s)" % (kind, ", ".join(MODEL_KINDS)))
     return kind
+
+
+# What a setting meant before it existed: a model file written without it is rebuilt so.
+LEGACY_SETTINGS = {"snn": {"input_gain": False}, "lstm": {}, "transformer": {}}
 
 
 def settings_for(kind, overrides=None):
@@ -57,7 +66,7 @@ def build(kind, n_inputs, n_classes, settings):
     if check_kind(kind) == "snn":
         return SpikingClassifier(
             n_inputs, n_classes, hidden=tuple(s["hidden"]), params=CubaParams(**s["neuron"]),
-            quantize_weights=s["quantize_weights"],
+            quantize_weights=s["quantize_weights"], input_gain=s["input_gain"],
         )  # fmt: skip
     if kind == "lstm":
         return LSTMClassifier(n_inputs, n_classes, hidden=s["hidden"], layers=s["layers"],
