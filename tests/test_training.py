@@ -135,6 +135,25 @@ def test_early_stopping_keeps_the_best_epoch_and_checkpoints():
     assert len(val) - clf.best_epoch_ <= 2 or len(val) == 40
 
 
+def test_the_learning_rate_is_annealed_over_the_epoch_budget():
+    X, y = _separable()
+    rates = []
+
+    class Spy(Classifier):
+        def _epoch(self, X, y, optimizer, generator):
+            rates.append(optimizer.param_groups[0]["lr"])
+            return super()._epoch(X, y, optimizer, generator)
+
+    Spy("snn", epochs=4, learning_rate=1e-2, val_fraction=0.0, settings=TINY_SNN).fit(X, y)
+    np.testing.assert_allclose(rates, [1e-2 * (1 + np.cos(np.pi * e / 4)) / 2 for e in range(4)])
+    rates.clear()
+    Spy("snn", epochs=3, learning_rate=1e-2, val_fraction=0.0, settings=TINY_SNN,
+        schedule="constant").fit(X, y)  # fmt: skip
+    assert rates == [1e-2] * 3
+    with pytest.raises(ValueError, match="schedule"):
+        Classifier("snn", schedule="step").fit(X, y)
+
+
 def test_fit_is_reproducible_with_a_seed():
     X, y = _separable()
     a = Classifier("snn", epochs=3, settings=TINY_SNN, seed=4).fit(X, y)

@@ -70,7 +70,8 @@ def run(args):
     bin_ms = args.bin_ms if args.bin_ms is not None or source.tensor is not None \
         else DEFAULT_BIN_MS  # fmt: skip
     options = {"epochs": args.epochs, "learning_rate": args.lr, "batch_size": args.batch_size,
-               "patience": args.patience, "bin_ms": bin_ms, "device": args.device}  # fmt: skip
+               "patience": args.patience, "bin_ms": bin_ms, "device": args.device,
+               "schedule": args.schedule}  # fmt: skip
     bar = LazyBar(progress, desc="runs", unit="run")
 
     def on_run(done, total, result):

@@ -13,6 +13,7 @@ from ..training.estimator import (
     DEFAULT_EPOCHS,
     DEFAULT_LEARNING_RATE,
     DEFAULT_PATIENCE,
+    SCHEDULES,
     Classifier,
 )
 from ..training.networks import MODEL_KINDS
@@ -43,6 +44,12 @@ def add_training_arguments(p):
         "--batch-size",
         type=int,
         help="samples per step (%s)" % ", ".join("%s %d" % kv for kv in DEFAULT_BATCH_SIZE.items()),
+    )
+    p.add_argument(
+        "--schedule",
+        choices=SCHEDULES,
+        default="cosine",
+        help="the learning rate over the epochs: cosine annealing to 0, or constant",
     )
     p.add_argument(
         "--patience",
@@ -133,7 +140,8 @@ def run(args):
     classifier = Classifier(args.model, epochs=args.epochs, learning_rate=args.lr,
                             batch_size=args.batch_size, val_fraction=args.val_fraction,
                             patience=args.patience, seed=args.seed, progress=on_epoch,
-                            checkpoint=save, device=args.device)  # fmt: skip
+                            checkpoint=save, device=args.device,
+                            schedule=args.schedule)  # fmt: skip
     try:
         classifier.fit(inputs.X, inputs.y, n_classes=len(inputs.classes))
     except ValueError as error:

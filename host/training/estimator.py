@@ -1,6 +1,8 @@
 """A trainable classifier with scikit-learn's fit / predict, for any of the three networks.
 
-Training (fit): Adam on mini-batches, the kind's loss (networks.py). A stratified part of the
+Training (fit): Adam on mini-batches, the kind's loss (networks.py), with the learning rate
+annealed over the epoch budget (schedule "cosine": rate r0 (1 + cos(pi e / epochs)) / 2 in
+epoch e = 0, 1, ...; "constant" keeps r0). A stratified part of the
 training samples (val_fraction) is held out for validation; after each epoch the validation
 accuracy decides: the best epoch's weights are kept (and written to `checkpoint`, if given),
 and training stops after `patience` epochs without improvement or at `epochs`. With
@@ -13,6 +15,7 @@ the split, the initial weights, the batch order.
 """
 
 import copy
+import math
 import time
 
 import numpy as np
@@ -28,6 +31,7 @@ DEFAULT_LEARNING_RATE = {"snn": 1e-3, "lstm": 1e-3, "transformer": 1e-3}
 # from converged when the baselines level off (docs/evaluation/snn-recipe); the baselines
 # keep 32, where they train fastest per second on a CPU.
 DEFAULT_BATCH_SIZE = {"snn": 8, "lstm": 32, "transformer": 32}
+SCHEDULES = ("cosine", "constant")
 DEFAULT_EPOCHS = 12
 DEFAULT_PATIENCE = 4
 
@@ -35,7 +39,7 @@ DEFAULT_PATIENCE = 4
 class Classifier:
     def __init__(self, model="snn", epochs=DEFAULT_EPOCHS, learning_rate=None, batch_size=None,
                  val_fraction=0.15, patience=DEFAULT_PATIENCE, seed=0, settings=None, progress=None,
-                 checkpoint=None, device="cpu"):  # fmt: skip
+                 checkpoint=None, device="cpu", schedule="cosine"):  # fmt: skip
         self.model = model
         self.epochs = epochs
         self.learning_rate = learning_rate
@@ -47,6 +51,7 @@ class Classifier:
         self.progress = progress
         self.checkpoint = checkpoint
         self.device = device
+        self.schedule = schedule
 
     # -- fitting --------------------------------------------------------------------------
 
@@ -54,6 +59,8 @@ class Classifier:
         networks.check_kind(self.model)
         if self.epochs < 1 or (self.batch_size is not None and self.batch_size < 1):
             raise ValueError("epochs and batch_size must be >= 1")
+        if self.schedule not in SCHEDULES:
+            raise ValueError("schedule must be one of %s" % ", ".join(SCHEDULES))
         if not 0 <= self.val_fraction < 1:
             raise ValueError("val_fraction must be in [0, 1)")
         if self.device not in ("cpu", "cuda", "auto"):
@@ -92,6 +99,7 @@ class Classifier:
             self.network_.set_input_gain(input_gains(X_train))
         self.network_.to(self._torch_device())
         optimizer = torch.optim.Adam(self.network_.parameters(), lr=rate)
+        scheduler = torch.optim.lr_scheduler.LambdaLR(optimizer, self._rate_factor)
         train_t = torch.from_numpy(self._prepare(X_train))
         val_t = torch.from_numpy(self._prepare(X_val)) if len(X_val) else None
         generator = np.random.default_rng(self.seed)
@@ -99,6 +107,7 @@ class Classifier:
         for epoch in range(1, self.epochs + 1):
             t0 = time.perf_counter()
             train_loss, train_acc = self._epoch(train_t, y_train, optimizer, generator)
+            scheduler.step()
             val_acc = self._accuracy(val_t, y_val) if val_t is not None else train_acc
             record = {"epoch": epoch, "train_loss": train_loss, "train_accuracy": train_acc,
                       "val_accuracy": val_acc, "seconds": time.perf_counter() - t0}  # fmt: skip
@@ -118,6 +127,12 @@ class Classifier:
         self.network_.load_state_dict(best[1])
         self.network_.eval()
         return self
+
+    def _rate_factor(self, epoch):
+        """The learning rate of epoch (0-based) relative to the initial one."""
+        if self.schedule == "constant":
+            return 1.0
+        return 0.5 * (1.0 + math.cos(math.pi * epoch / self.epochs))
 
     def _split(self, X, y):
         if self.val_fraction == 0:

@@ -67,7 +67,7 @@ def run_one(source, model, task, sensors, train, test, seed, options, progress=N
         model, epochs=options["epochs"], learning_rate=options.get("learning_rate"),
         batch_size=options.get("batch_size"),
         patience=options.get("patience", DEFAULT_PATIENCE), seed=seed, progress=progress,
-        device=options.get("device", "cpu"),
+        device=options.get("device", "cpu"), schedule=options.get("schedule", "cosine"),
     )  # fmt: skip
     classifier.fit(inputs.X[train], inputs.y[train], n_classes=len(inputs.classes))
     predicted = classifier.predict(inputs.X[test])

@@ -52,6 +52,7 @@ def to_dict(classifier, classes, task, inputs_spec, channels):
             "best_epoch": getattr(classifier, "best_epoch_", None),
             "learning_rate": classifier.learning_rate_,
             "batch_size": classifier.batch_size_,
+            "schedule": classifier.schedule,
             "seed": classifier.seed,
             "history": classifier.history_,
         },
