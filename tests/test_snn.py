@@ -59,7 +59,7 @@ def _run(impl, x_steps, params=PAPER):
 @pytest.mark.parametrize("impl", IMPLS)
 def test_update_order_reset_and_no_current_reset(impl):
     """x = 1, 0, 0 with decays 0.25 / 0.03: u = 1, .75, .5625 (the current keeps decaying
-    through the spike); v = 1, then .97 * 1 + .75 = 1.72 >= 1.25 fires (the new current
+    through the spike); v = 1, then .97 * 1 + .75 = 1.72 > 1.25 fires (the new current
     enters the same step), then reset to 0: v = 0 + .5625."""
     s, u, v = _run(impl, [1.0, 0.0, 0.0])
     assert s.tolist() == [0.0, 1.0, 0.0]
@@ -68,9 +68,13 @@ def test_update_order_reset_and_no_current_reset(impl):
 
 
 @pytest.mark.parametrize("impl", IMPLS)
-def test_fires_at_the_threshold_itself(impl):
-    assert _run(impl, [1.25])[0].tolist() == [1.0]
-    assert _run(impl, [1.25 - 2**-20])[0].tolist() == [0.0]
+def test_fires_strictly_above_the_threshold(impl):
+    """As lava-dl: v = 1.25 on the threshold does not fire; 1.25 + 2^-20 does. x = 1.25, 0, 0,
+    0: u = 1.25, .9375, .703125, .52734375; v = 1.25 (no spike), .97 * 1.25 + .9375 = 2.15
+    (spike), 0 + .703125, .97 * .703125 + .52734375 = 1.2094... (no spike)."""
+    assert _run(impl, [1.25])[0].tolist() == [0.0]
+    assert _run(impl, [1.25 + 2**-20])[0].tolist() == [1.0]
+    assert _run(impl, [1.25, 0.0, 0.0, 0.0])[0].tolist() == [0.0, 1.0, 0.0, 0.0]
 
 
 @pytest.mark.parametrize("impl", IMPLS)
@@ -145,13 +149,14 @@ def test_backward_by_hand(backend):
 
 
 class _SurrogateSpike(torch.autograd.Function):
-    """H(v - theta) with dS/dv = c / (2 tau) exp(-|v - theta| / tau), written out again."""
+    """H(v - theta) (strictly above) with dS/dv = c / (2 tau) exp(-|v - theta| / tau),
+    written out again."""
 
     @staticmethod
     def forward(ctx, v, p):
         ctx.save_for_backward(v)
         ctx.p = p
-        return (v >= p.threshold).to(v.dtype)
+        return (v > p.threshold).to(v.dtype)
 
     @staticmethod
     def backward(ctx, grad):

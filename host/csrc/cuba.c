@@ -66,7 +66,7 @@ void nh_cuba_forward(int64_t batch, int64_t steps, int64_t n, const float *restr
             for (int64_t i = 0; i < n; i++) {
                 float u = keep_u[i] * us[i] + xt[i];
                 float v = keep_v[i] * vs[i] + u;
-                int fired = v >= theta;
+                int fired = v > theta; /* strictly above, as lava-dl */
                 us[i] = u;
                 vt[i] = v;
                 st[i] = fired ? 1.0f : 0.0f;

@@ -11,10 +11,13 @@ Forward, per sample and neuron, steps t = 0 .. T-1, from u[-1] = u0 and vhat[-1]
 
     u[t]    = (1 - alpha_u) u[t-1] + x[t]        current; never reset
     v[t]    = (1 - alpha_v) vhat[t-1] + u[t]     voltage, from the new current
-    s[t]    = 1 if v[t] >= theta else 0          fires at the threshold itself
+    s[t]    = 1 if v[t] > theta else 0           fires strictly above the threshold
     vhat[t] = v[t] (1 - s[t])                    reset to 0 where it fired
 
-No bias, no refractory period. Each product and sum is rounded once, in this order.
+No bias, no refractory period. Each product and sum is rounded once, in this order. The
+strict comparison is lava-dl's (Loihi fires iff v > theta). lava-dl in addition quantises
+theta to 1/64 (trunc(64 theta) / 64) and the inputs and states to 1/4096, which this float
+mode does not: fixed_point=True (fixed.py) runs that arithmetic.
 
 Backward (SLAYER, as lava-dl computes it). Given dL/ds[t], with kappa = 1 - alpha:
 

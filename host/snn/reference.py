@@ -19,7 +19,7 @@ def forward(x, keep_u, keep_v, threshold, u0, v0, keep_current=False):
 
         u[t] = keep_u u[t-1] + x[t]
         v[t] = keep_v vhat[t-1] + u[t]
-        s[t] = v[t] >= theta
+        s[t] = v[t] > theta
         vhat[t] = 0 where s[t] else v[t]
     """
     s = torch.empty_like(x)
@@ -29,7 +29,7 @@ def forward(x, keep_u, keep_v, threshold, u0, v0, keep_current=False):
     for t in range(x.shape[1]):
         u = keep_u * u + x[:, t]
         v = keep_v * v + u
-        fired = v >= threshold
+        fired = v > threshold
         s[:, t] = fired
         v_pre[:, t] = v
         if u_all is not None:
