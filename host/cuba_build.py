@@ -15,6 +15,9 @@ CDEF = """
 void nh_cuba_forward(int64_t batch, int64_t steps, int64_t n, const float *x,
                      const float *keep_u, const float *keep_v, float theta,
                      float *u_state, float *v_state, float *s, float *u_out, float *v_out);
+void nh_cuba_fixed_forward(int64_t batch, int64_t steps, int64_t n, const float *x,
+                           int64_t keep_u, int64_t keep_v, int64_t limit, int64_t *u_state,
+                           int64_t *v_state, float *s, float *v_out);
 void nh_cuba_backward(int64_t batch, int64_t steps, int64_t n, const float *grad_s,
                       const float *v_pre, const float *s, const float *u, const float *u0,
                       const float *v0, const float *keep_u, const float *keep_v, float theta,

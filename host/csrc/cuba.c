@@ -4,6 +4,8 @@
  * code must match: the forward bit for bit (float32, the same operations in the same order,
  * no fused multiply-adds: built with -ffp-contract=off), the backward to float rounding (the
  * exponential of the surrogate is computed here by a polynomial, torch uses its own).
+ * nh_cuba_fixed_forward is lava-dl's integer forward (host/snn/fixed.py), which must equal
+ * fixed.cuba_fixed exactly; its voltages feed the same backward.
  *
  * Layout: every (batch, steps, n) array is row-major with the n neurons of one step
  * contiguous, i.e. element (b, t, i) at ((b * steps) + t) * n + i; per-sample states are
@@ -75,6 +77,42 @@ void nh_cuba_forward(int64_t batch, int64_t steps, int64_t n, const float *restr
             if (u_out != NULL) {
                 float *restrict ut = u_out + off;
                 for (int64_t i = 0; i < n; i++) ut[i] = us[i];
+            }
+        }
+    }
+}
+
+/* lava-dl's integer forward, as host/snn/fixed.py states it (fixed.cuba_fixed is the torch
+ * statement this must equal exactly), over `steps` steps of batch x n neurons:
+ *     X = trunc(4096 x)     the product in float32 (exact: a power of two), then truncated
+ *     U = shr(U keep_u) + X;   V = shr(Vhat keep_v) + U;   S = V > limit;   Vhat = S ? 0 : V
+ * with shr(p) = p / 4096: C's division truncates toward zero, which is sign(p) (|p| >> 12).
+ * keep_u, keep_v: 4096 - round(4096 alpha); limit: 64 trunc(64 theta). In int64: the
+ * products cannot overflow for |U|, |V| < 2^50. u_state, v_state (batch, n): U and Vhat in
+ * units of 1/4096, overwritten with the final ones. Writes s (spikes, 0/1) and v_out, the
+ * voltage before the reset in real units, V / 4096 (exact in float for |V| < 2^24), which
+ * the surrogate backward (nh_cuba_backward) reads. */
+NH_CLONES
+void nh_cuba_fixed_forward(int64_t batch, int64_t steps, int64_t n, const float *restrict x,
+                           int64_t keep_u, int64_t keep_v, int64_t limit,
+                           int64_t *restrict u_state, int64_t *restrict v_state,
+                           float *restrict s, float *restrict v_out) {
+    for (int64_t b = 0; b < batch; b++) {
+        int64_t *restrict us = u_state + b * n;
+        int64_t *restrict vs = v_state + b * n;
+        for (int64_t t = 0; t < steps; t++) {
+            size_t off = ((size_t)b * (size_t)steps + (size_t)t) * (size_t)n;
+            const float *restrict xt = x + off;
+            float *restrict st = s + off;
+            float *restrict vt = v_out + off;
+            for (int64_t i = 0; i < n; i++) {
+                int64_t u = us[i] * keep_u / 4096 + (int64_t)(xt[i] * 4096.0f);
+                int64_t v = vs[i] * keep_v / 4096 + u;
+                int fired = v > limit;
+                us[i] = u;
+                vs[i] = fired ? 0 : v;
+                st[i] = fired ? 1.0f : 0.0f;
+                vt[i] = (float)v * (1.0f / 4096.0f);
             }
         }
     }
