@@ -263,7 +263,11 @@ def test_c_kernel_states_equal_reference_bit_for_bit():
         assert torch.equal(a, b)
 
 
-@pytest.mark.parametrize("options", [{}, {"learn_decays": True, "quantize_weights": True}])
+@pytest.mark.parametrize(
+    "options",
+    [{}, {"learn_decays": True, "quantize_weights": True},
+     {"fixed_point": True, "quantize_weights": True}],
+)  # fmt: skip
 def test_network_backends_agree(options):
     torch.manual_seed(5)
     nets = {
@@ -278,7 +282,7 @@ def test_network_backends_agree(options):
         SpikeRate()(out[b], labels).backward()
         grads[b] = [p.grad for p in net.parameters()]
     assert torch.equal(out["torch"], out["c"]) and out["c"].any()
-    assert len(grads["c"]) == (9 if options else 3)
+    assert len(grads["c"]) == (9 if options.get("learn_decays") else 3)
     for a, c in zip(grads["torch"], grads["c"]):
         torch.testing.assert_close(c, a, rtol=1e-4, atol=1e-6)
 
@@ -344,6 +348,95 @@ def test_fixed_point_network_streams():
     stepper = Stepper(net)
     steps = torch.stack([stepper.step(x[..., t]) for t in range(60)], dim=-1)
     assert torch.equal(steps, expected)
+
+
+def _fixed_inputs(seed, batch=3, n=9, steps=150):
+    gen = torch.Generator().manual_seed(seed)
+    x = torch.randn(batch, n, steps, generator=gen) * 0.8
+    return x, torch.randn(batch, n, steps, generator=gen)
+
+
+@pytest.mark.parametrize("backend", ["torch", "c"])
+def test_trainable_fixed_point_forward_is_cuba_fixed(backend):
+    """The trainable integer neurons give cuba_fixed's spikes and integer states bit for bit,
+    also across a state carried from one call to the next (non-paper decays and threshold,
+    so that their quantisation shows)."""
+    p = CubaParams(threshold=1.2999, current_decay=0.1, voltage_decay=0.0303)
+    x, _ = _fixed_inputs(11)
+    s, u, v, last = cuba_fixed(x, 0.1, 0.0303, 1.2999)
+    first, state = fixed.cuba_fixed_lif(x[..., :61], 0.1, 0.0303, p, None, backend)
+    second, ours = fixed.cuba_fixed_lif(x[..., 61:], 0.1, 0.0303, p, state, backend)
+    assert torch.equal(torch.cat([first, second], -1), s) and 0.05 < s.mean() < 0.5
+    assert torch.equal(state[0], u[..., 60])
+    assert torch.equal(state[1], v[..., 60].masked_fill(s[..., 60] > 0, 0))
+    assert all(a.dtype == torch.int64 and torch.equal(a, b) for a, b in zip(ours, last))
+
+
+def test_c_fixed_forward_voltages_are_the_integers():
+    """kernel.fixed_forward's pre-reset voltage is V / 4096 exactly, from a nonzero state."""
+    x, _ = _fixed_inputs(12, n=37, steps=200)
+    u0 = torch.randint(-6000, 6000, (3, 37))
+    v0 = torch.randint(-6000, 5000, (3, 37))
+    s, u, v, last = cuba_fixed(x, 0.25, 0.03, 1.25, (u0, v0))
+    xt = x.transpose(1, 2).contiguous()
+    ours = kernel.fixed_forward(xt, 3072, 3973, 5120, u0, v0)
+    assert torch.equal(ours[0], s.transpose(1, 2))
+    assert torch.equal(ours[1] * 4096, v.transpose(1, 2).float())
+    assert torch.equal(ours[2], last[0]) and torch.equal(ours[3], last[1])
+
+
+@pytest.mark.parametrize("backend", ["torch", "c"])
+def test_trainable_fixed_point_backward_is_the_quantised_chain(backend):
+    """dL/dx is reference.backward's chain on the integer forward's voltages V / 4096, with
+    the quantised decays (1 - 410/4096, 1 - 124/4096) and threshold (trunc(64 x 1.2999) / 64
+    = 83/64, so tau = 100 x 0.03 x 83/64), centred on theta_q + 0.01/4096 as lava-dl's."""
+    p = CubaParams(threshold=1.2999, current_decay=0.1, voltage_decay=0.0303)
+    x, grad_s = _fixed_inputs(13)
+    x.requires_grad_()
+    s, _ = fixed.cuba_fixed_lif(x, p.current_decay, p.voltage_decay, p, backend=backend)
+    (s * grad_s).sum().backward()
+    _, _, v, _ = cuba_fixed(x.detach(), p.current_decay, p.voltage_decay, p.threshold)
+    theta_q = 83 / 64
+    keep_u, keep_v = (torch.full((9,), k / 4096, dtype=torch.float64) for k in (3686, 3972))
+    zeros = torch.zeros(3, 9, dtype=torch.float64)
+    expected = reference.backward(
+        *(t.transpose(1, 2).double() for t in (grad_s, v / 4096, s)), None, zeros, zeros,
+        keep_u, keep_v, theta_q + 0.01 / 4096, 3 * theta_q, p.scale, False,
+    )[0].transpose(1, 2)  # fmt: skip
+    assert x.grad.abs().min() > 0  # every input step reaches some voltage
+    torch.testing.assert_close(x.grad.double(), expected, rtol=2e-5, atol=1e-6)
+
+
+def test_fixed_point_decays_are_not_learnable():
+    with pytest.raises(ValueError, match="learn_decays and fixed_point"):
+        SpikingClassifier(4, 2, hidden=(3,), learn_decays=True, fixed_point=True)
+
+
+def test_fixed_point_network_trains():
+    """40 Adam steps of lava-dl's integer network (8-bit weights) on the two-class task
+    below: the loss falls to under a tenth, every weight matrix moves, and held-out samples
+    are classified (the first loss is mostly the untrained network firing too much, so
+    the loss alone would not show that the task was learnt)."""
+    gen = torch.Generator().manual_seed(1)
+    torch.manual_seed(1)
+    x, y = _two_class_data(gen, 32)
+    x_test, y_test = _two_class_data(gen, 64)
+    net = SpikingClassifier(8, 2, hidden=(16,), quantize_weights=True, fixed_point=True)
+    before = [w.detach().clone() for w in net.parameters()]
+    optimizer = torch.optim.Adam(net.parameters(), lr=0.02)
+    loss_fn = SpikeRate()
+    losses = []
+    for _ in range(40):
+        loss = loss_fn(net(x), y)
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+        losses.append(loss.item())
+    with torch.no_grad():
+        final = loss_fn(net(x), y).item()
+        assert (net.predict(x_test) == y_test).float().mean() >= 0.9
+    assert final < 0.1 * losses[0], losses
+    assert all(not torch.equal(a, b) for a, b in zip(before, net.parameters()))
 
 
 # ---- weights, loss, prediction --------------------------------------------------------

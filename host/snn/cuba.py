@@ -42,9 +42,10 @@ leaky-integrator backward instead returns +sum g[t+1] y[t] with y the pre-reset 
 for its decay parameter stored as 4096 alpha: about -4096 times the true value, lava-dl
 issue 383; it is not reproduced here.)
 
-The decays are used as given. lava-dl itself runs this forward in integers (fixed.py) and
-its backward filters with the quantised decays, 1 - round(4096 alpha) / 4096 (0.03 ->
-123/4096 = 0.030029...): pass those values to reproduce its gradients' filters exactly.
+The decays are used as given. lava-dl itself runs this forward in integers and its
+backward filters with the quantised decays, 1 - round(4096 alpha) / 4096 (0.03 ->
+123/4096 = 0.030029...), on the integer forward's voltages: CubaNeuron(fixed_point=True)
+(fixed.cuba_fixed_lif) does both, as fixed.py states.
 
 Implementations: the C kernel (kernel.py) for CPU float32 tensors, the torch loops of
 reference.py otherwise (CUDA, float64) or when backend="torch".
@@ -52,21 +53,9 @@ reference.py otherwise (CUDA, float64) or when backend="torch".
 
 import torch
 
-from . import kernel, reference
-from .fixed import cuba_fixed
+from . import kernel
+from .fixed import cuba_fixed_lif
 from .params import PAPER
-
-
-def _impl(backend, *tensors):
-    if backend == "auto":
-        return kernel if kernel.usable(*tensors) else reference
-    if backend == "c":
-        if not kernel.usable(*tensors):
-            raise ValueError("the C kernel needs the built extension and CPU float32 tensors")
-        return kernel
-    if backend == "torch":
-        return reference
-    raise ValueError("backend must be 'auto', 'c' or 'torch', not %r" % (backend,))
 
 
 class CubaFunction(torch.autograd.Function):
@@ -76,7 +65,7 @@ class CubaFunction(torch.autograd.Function):
 
     @staticmethod
     def forward(ctx, x, alpha_u, alpha_v, u0, v0, params, backend):
-        impl = _impl(backend, x, u0, v0)
+        impl = kernel.select(backend, x, u0, v0)
         n = x.shape[-1]
         keep_u = (1.0 - alpha_u.detach().to(x.dtype)).expand(n)
         keep_v = (1.0 - alpha_v.detach().to(x.dtype)).expand(n)
@@ -136,11 +125,18 @@ class CubaNeuron(torch.nn.Module):
     (shape (1,); lava-dl's shared_param), clamped to [0, 1] before each use (as lava-dl
     clamps them); off by default, as the paper gives fixed decays.
 
-    fixed_point: run lava-dl's integer arithmetic instead (fixed.py), forward only: no
-    gradient flows through it, and its state is the integer (U, V) in units of 1/4096."""
+    fixed_point: run lava-dl's integer arithmetic instead (fixed.cuba_fixed_lif): spikes
+    and states bit for bit lava-dl's, trained through lava-dl's surrogate backward (fixed.py
+    states it); its state is the integer (U, V) in units of 1/4096. Not with learn_decays
+    (the integer decays round(4096 alpha) take no gradient there)."""
 
     def __init__(self, params=PAPER, learn_decays=False, backend="auto", fixed_point=False):
         super().__init__()
+        if learn_decays and fixed_point:
+            raise ValueError(
+                "learn_decays and fixed_point cannot be combined: lava-dl's integer neurons "
+                "train with fixed decays here (fixed.py)"
+            )
         self.params = params
         self.backend = backend
         self.fixed_point = fixed_point
@@ -157,8 +153,7 @@ class CubaNeuron(torch.nn.Module):
         """x (batch, neurons, time) -> (spikes (batch, neurons, time), final state)."""
         if self.fixed_point:
             decays = float(self.alpha_u), float(self.alpha_v)
-            s, _, _, state = cuba_fixed(x.detach(), *decays, self.params.threshold, state)
-            return s.to(x.dtype), state
+            return cuba_fixed_lif(x, *decays, self.params, state, self.backend)
         if isinstance(self.alpha_u, torch.nn.Parameter):
             with torch.no_grad():
                 self.alpha_u.clamp_(0.0, 1.0)
