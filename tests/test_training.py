@@ -369,6 +369,27 @@ def test_train_export_and_evaluate_commands(grasps, tmp_path, capsys):
     assert (tmp_path / "report" / "eval-training-curves.png").exists()
 
 
+def test_train_in_lava_dl_arithmetic(grasps, tmp_path, capsys):
+    """--lava-dl: integer neurons and 8-bit weights in the model file, trained (the weights
+    move off their initial values) and reloaded to the same predictions."""
+    model = tmp_path / "lava.pt"
+    assert main(["train", "--data", str(grasps), "--lava-dl", "--epochs", "2", "--out",
+                 str(model), "--no-progress", "--json"]) == 0  # fmt: skip
+    capsys.readouterr()
+    d, clf = modelfile.load(model)
+    assert d["settings"]["fixed_point"] and d["settings"]["quantize_weights"]
+    block = clf.network_.blocks[1]
+    assert block.neuron.fixed_point and block.synapse.quantize
+    torch.manual_seed(d["training"]["seed"])  # the initial weights of that seed
+    fresh = SpikingClassifier(97, 2, input_gain=True)
+    assert not torch.equal(fresh.blocks[1].synapse.linear.weight, block.synapse.linear.weight)
+    X = Source(grasps).spikes("object", bin_ms=40.0).X[:4]
+    np.testing.assert_array_equal(modelfile.load(model)[1].predict(X), clf.predict(X))
+    assert main(["train", "--data", str(grasps), "--lava-dl", "--model", "lstm", "--out",
+                 str(tmp_path / "x.pt"), "--no-progress"]) == 2  # fmt: skip
+    assert "--lava-dl is for the SNN" in capsys.readouterr().err
+
+
 def test_encode_then_train_from_the_spike_file(grasps, tmp_path, capsys):
     spikes = tmp_path / "spikes.npz"
     assert main(["encode", "--data", str(grasps), "--out", str(spikes), "--workers", "1",

@@ -19,6 +19,7 @@ from .train import (
     add_training_arguments,
     check_training_arguments,
     open_source,
+    snn_settings,
 )  # fmt: skip
 
 
@@ -71,7 +72,7 @@ def run(args):
         else DEFAULT_BIN_MS  # fmt: skip
     options = {"epochs": args.epochs, "learning_rate": args.lr, "batch_size": args.batch_size,
                "patience": args.patience, "bin_ms": bin_ms, "device": args.device,
-               "schedule": args.schedule}  # fmt: skip
+               "schedule": args.schedule, "snn_settings": snn_settings(args)}  # fmt: skip
     bar = LazyBar(progress, desc="runs", unit="run")
 
     def on_run(done, total, result):

@@ -16,7 +16,7 @@ from ..training.estimator import (
     SCHEDULES,
     Classifier,
 )
-from ..training.networks import MODEL_KINDS
+from ..training.networks import LAVA_DL_SETTINGS, MODEL_KINDS
 from .common import CliError, LazyBar, output_path, print_json
 
 
@@ -46,6 +46,12 @@ def add_training_arguments(p):
         help="samples per step (%s)" % ", ".join("%s %d" % kv for kv in DEFAULT_BATCH_SIZE.items()),
     )
     p.add_argument(
+        "--lava-dl",
+        action="store_true",
+        help="train the SNN in lava-dl's arithmetic: integer neurons and 8-bit weights, "
+        "bit for bit in the forward, with its surrogate gradient",
+    )
+    p.add_argument(
         "--schedule",
         choices=SCHEDULES,
         default="cosine",
@@ -72,6 +78,15 @@ def add_training_arguments(p):
         help="where to train (auto: a GPU if torch sees one)",
     )
     p.add_argument("--no-progress", action="store_true")
+
+
+def snn_settings(args):
+    """The SNN settings the options ask for (None: the defaults)."""
+    if not args.lava_dl:
+        return None
+    if getattr(args, "model", "snn") != "snn":
+        raise CliError("--lava-dl is for the SNN (--model snn)")
+    return dict(LAVA_DL_SETTINGS)
 
 
 def check_training_arguments(args):
@@ -140,8 +155,8 @@ def run(args):
     classifier = Classifier(args.model, epochs=args.epochs, learning_rate=args.lr,
                             batch_size=args.batch_size, val_fraction=args.val_fraction,
                             patience=args.patience, seed=args.seed, progress=on_epoch,
-                            checkpoint=save, device=args.device,
-                            schedule=args.schedule)  # fmt: skip
+                            checkpoint=save, device=args.device, schedule=args.schedule,
+                            settings=snn_settings(args))  # fmt: skip
     try:
         classifier.fit(inputs.X, inputs.y, n_classes=len(inputs.classes))
     except ValueError as error:

@@ -5,7 +5,7 @@ gradient, with lava-dl's semantics (REFERENCE.md section 4), in small pieces:
     cuba.py       the neuron: equations, gradient chain, autograd Function, module
     reference.py  the recurrence and its backward as plain torch loops (any device, dtype)
     kernel.py     the same in C (csrc/cuba.c) for CPU float32
-    fixed.py      lava-dl's integer arithmetic of the neuron (forward)
+    fixed.py      lava-dl's integer arithmetic of the neuron, trainable (surrogate backward)
     synapse.py    dense synapse, optional 8-bit weights
     network.py    dense blocks (synapse -> neuron -> delay) and the paper's network
     loss.py       the spike-rate loss

@@ -74,8 +74,9 @@ class SpikingClassifier(torch.nn.Module):
     quantize_weights: lava-dl's 8-bit weights (synapse.py), off by default; learn_decays:
     learnable shared decays per layer (cuba.CubaNeuron), off by default; backend: "auto" (C
     kernel for CPU float32, torch loops otherwise), "c" or "torch"; fixed_point: lava-dl's
-    integer neurons (fixed.py; inference only; with quantize_weights the synapse sums are
-    exact in its 1/4096 units, as lava-dl pairs them); input_gain: per-input gains of the
+    integer neurons (fixed.py: lava-dl's forward bit for bit, trained with its surrogate
+    backward; not with learn_decays; with quantize_weights the synapse sums are exact in its
+    1/4096 units, as lava-dl pairs them: lava-dl's Dense block); input_gain: per-input gains of the
     first block (all 1 until set_input_gain)."""
 
     def __init__(self, n_inputs, n_classes, hidden=PAPER_HIDDEN, params=PAPER,

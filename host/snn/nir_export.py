@@ -23,9 +23,9 @@ cannot import nir.Delay. Without it an imported network's output at step t is th
 at step t + n_blocks (the graph's metadata says so). delays=True puts a nir.Delay of dt
 after every neuron layer, the complete model, for targets that support it.
 
-Two semantic differences a user of another simulator should know: snnTorch fires at v >
-threshold where this package fires at v >= threshold (a tie needs v exactly on the threshold),
-and fixed-point (lava-dl integer) networks export their floating-point weights and decays.
+Both this package and snnTorch fire at v > threshold. Fixed-point (lava-dl integer) networks
+export their floating-point weights and decays: a float simulator of the graph runs the float
+mode, not the integer arithmetic.
 """
 
 import numpy as np
@@ -80,7 +80,7 @@ def to_nir(network, dt=SNNTORCH_DT, delays=False):
         "dt": dt,
         "delay_steps_per_block": 1,
         "delays_in_graph": bool(delays),
-        "fires_at": "v >= threshold",
+        "fires_at": "v > threshold",
     }
     return nir.NIRGraph(nodes=nodes, edges=edges, metadata=metadata)
 

@@ -68,6 +68,7 @@ def run_one(source, model, task, sensors, train, test, seed, options, progress=N
         batch_size=options.get("batch_size"),
         patience=options.get("patience", DEFAULT_PATIENCE), seed=seed, progress=progress,
         device=options.get("device", "cpu"), schedule=options.get("schedule", "cosine"),
+        settings=options.get("snn_settings") if model == "snn" else None,
     )  # fmt: skip
     classifier.fit(inputs.X[train], inputs.y[train], n_classes=len(inputs.classes))
     predicted = classifier.predict(inputs.X[test])

@@ -3,7 +3,9 @@ stores), with the input layout each expects and its loss.
 
     snn           snn.SpikingClassifier, inputs (batch, channels, bins) spike counts;
                   loss snn.SpikeRate (true rate 0.5, false rate 0.1, the paper's); predicts
-                  the output neuron with the most spikes
+                  the output neuron with the most spikes. Settings: float neurons by
+                  default; LAVA_DL_SETTINGS (fixed_point + quantize_weights) train lava-dl's
+                  integer forward with its surrogate backward
     lstm          baselines.LSTMClassifier, inputs (batch, time, channels) standardised raw
                   values; cross-entropy
     transformer   baselines.TransformerClassifier, same inputs; cross-entropy
@@ -33,7 +35,7 @@ MODEL_KINDS = ("snn", "lstm", "transformer")
 # network learns several times faster per epoch (docs/evaluation/snn-recipe).
 DEFAULT_SETTINGS = {
     "snn": {"hidden": [128, 256, 512, 64], "neuron": dataclasses.asdict(CubaParams()),
-            "quantize_weights": False, "input_gain": True},
+            "quantize_weights": False, "fixed_point": False, "input_gain": True},
     "lstm": {"hidden": 128, "layers": 2, "downsample": 16},
     "transformer": {"d_model": 64, "heads": 4, "layers": 4, "feedforward": 256,
                     "dropout": 0.0, "downsample": 16},
@@ -47,7 +49,10 @@ def check_kind(kind):
 
 
 # What a setting meant before it existed: a model file written without it is rebuilt so.
-LEGACY_SETTINGS = {"snn": {"input_gain": False}, "lstm": {}, "transformer": {}}
+LEGACY_SETTINGS = {"snn": {"input_gain": False, "fixed_point": False}, "lstm": {},
+                   "transformer": {}}  # fmt: skip
+# lava-dl's Dense block bit for bit: its integer neurons and its 8-bit weights (snn/fixed.py)
+LAVA_DL_SETTINGS = {"quantize_weights": True, "fixed_point": True}
 
 
 def settings_for(kind, overrides=None):
@@ -66,7 +71,8 @@ def build(kind, n_inputs, n_classes, settings):
     if check_kind(kind) == "snn":
         return SpikingClassifier(
             n_inputs, n_classes, hidden=tuple(s["hidden"]), params=CubaParams(**s["neuron"]),
-            quantize_weights=s["quantize_weights"], input_gain=s["input_gain"],
+            quantize_weights=s["quantize_weights"], fixed_point=s["fixed_point"],
+            input_gain=s["input_gain"],
         )  # fmt: skip
     if kind == "lstm":
         return LSTMClassifier(n_inputs, n_classes, hidden=s["hidden"], layers=s["layers"],
