@@ -446,6 +446,18 @@ def test_a_file_that_is_not_a_spike_tensor_and_a_single_class(tmp_path, capsys):
         Classifier("snn").fit(X, np.zeros_like(y))
 
 
+def test_inputs_without_a_spike_are_a_clear_error(tensor, tmp_path, capsys):
+    """Data whose streams this hand's encoders do not read (another hand's recordings)
+    would train on silence: an error instead of a chance-level model."""
+    silent = SpikeTensor(np.zeros_like(tensor.spikes), tensor.lengths, 20.0, tensor.channels,
+                         tensor.groups, tensor.label_sets, tensor.labels)  # fmt: skip
+    save_spikes(tmp_path / "silent.npz", silent)
+    assert main(["train", "--data", str(tmp_path / "silent.npz"), "--out",
+                 str(tmp_path / "m.pt"), "--no-progress"]) == 2  # fmt: skip
+    assert "no spikes in its all channels" in capsys.readouterr().err
+    assert not (tmp_path / "m.pt").exists()
+
+
 def test_outputs_are_checked_before_any_work(tmp_path, capsys):
     missing = tmp_path / "nowhere" / "m.pt"
     assert main(["train", "--data", str(tmp_path), "--out", str(missing)]) == 2

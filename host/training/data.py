@@ -116,11 +116,22 @@ class Source:
         channels = t.channel_indices(sensors)
         keep = ids >= 0
         X = t.spikes[keep][:, channels].astype(np.float32)
+        if not X.any():
+            raise DatasetError(self._no_spikes(sensors))
         # "spikes": this hand's encoders on a dataset folder (what live input gives);
         # "spike-tensor": a file's channels, whatever encoded them
         kind = "spikes" if self.tensor is None else "spike-tensor"
         spec = {"input": kind, "sensors": sensors, "bin_ms": t.bin_ms, "bins": X.shape[2]}
         return Inputs(X, ids[keep], names, [t.channels[k] for k in channels], spec)
+
+    def _no_spikes(self, sensors):
+        """Why training would learn nothing: the inputs hold no spike at all."""
+        if self.tensor is not None:
+            return "%s: no spikes in its %s channels" % (self.path, sensors)
+        streams = ", ".join(sorted(self.dataset.manifest["streams"]))
+        return ("%s: its streams (%s) give no spikes to this hand's input neurons (%s); the "
+                "encoders read the streams fingertip, skin and stretch (README, Datasets)"
+                % (self.path, streams, sensors))  # fmt: skip
 
     def raw(self, task, sensors="all"):
         """Inputs for the baselines: raw channels on the 350 Hz grid (a folder), or the spike
