@@ -313,9 +313,10 @@ def test_nir_export_gives_snntorch_the_same_spikes():
     from neurohand.snn.nir_export import to_nir
 
     torch.manual_seed(0)
-    net = SpikingClassifier(20, 5, hidden=(32, 24))
+    net = SpikingClassifier(20, 5, hidden=(32, 24), input_gain=True)
     for block in net.blocks:
         block.synapse.linear.weight.data *= 3  # enough activity to compare
+    net.set_input_gain(torch.rand(20) * 2)  # the graph's first weights carry the gains
     x = (torch.rand(3, 20, 80) < 0.4).float()
     with torch.no_grad():
         ours = net(x)

@@ -1,0 +1,165 @@
+"""The exploration harness behind docs/evaluation/snn-recipe/README.md: one SNN training run
+on one split, with a variant of the recipe, printing each epoch and a RESULT line.
+
+    neurohand encode --data grasps/ --out grasps-40ms.npz --bin-ms 40
+    python docs/evaluation/snn-recipe/explore.py '{"name": "R", "data": "grasps-40ms.npz"}'
+
+The split is the evaluation's first (training.evaluate.split(y, 0.7, seed 0)); the estimator
+holds out its 15 % validation part of the training side, and the variants were compared on
+that validation accuracy. The package's defaults are the recipe (input gains, batch 8, cosine
+schedule); the keys below change one thing each, on top of whatever the defaults are at the
+commit that runs it:
+
+    task, sensors, bin_ms, epochs, learning_rate, batch_size     as the estimator's
+    input           "mean" | "clip1" | "log" | "std": a transform of the inputs before fit
+                    ("mean": each channel divided by its mean count; the package's input
+                    gains do this inside the network now)
+    weight_scale    initial weights times this;  weight_norm: torch weight_norm per neuron
+    true_rate, false_rate   the SpikeRate targets;  loss: "rate" | "ce" (cross-entropy on the
+                    output spike counts)
+    reg_low, r_min  + reg_low B mean_i relu(r_min - r_i): a floor on each hidden neuron's rate
+    dropout         on the hidden blocks' spikes;  aug_drop: each input spike deleted with
+                    this probability;  aug_shift: each sample shifted by up to this many bins
+    learn_decays    learnable decays per block;  weight_decay: AdamW's;  lava: lava-dl's
+                    integer neurons and 8-bit weights (training.networks.LAVA_DL_SETTINGS)
+"""
+
+import json
+import sys
+import time
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from neurohand.snn import SpikeRate
+from neurohand.training import estimator, networks
+from neurohand.training.data import Source
+from neurohand.training.evaluate import split
+
+INPUT_TRANSFORMS = {
+    "raw": lambda X, train: X,
+    "mean": lambda X, train: (
+        X / np.maximum(train.mean(axis=(0, 2), keepdims=True), 1e-3) * train.mean()
+    ),
+    "clip1": lambda X, train: np.minimum(X, 1),
+    "log": lambda X, train: np.log1p(X),
+    "std": lambda X, train: X / np.maximum(train.std(axis=(0, 2), keepdims=True), 1e-3),
+}
+
+
+def shifted(x, most):
+    """Each sample of x (batch, channels, bins) moved by a random whole number of bins."""
+    out = torch.zeros_like(x)
+    bins = x.shape[2]
+    for i, k in enumerate(torch.randint(-most, most + 1, (x.shape[0],)).tolist()):
+        if k >= 0:
+            out[i, :, k:] = x[i, :, : bins - k]
+        else:
+            out[i, :, : bins + k] = x[i, :, -k:]
+    return out
+
+
+class Variant:
+    """The changes a configuration asks for, applied to the estimator's network and loss."""
+
+    def __init__(self, cfg):
+        self.weight_scale = cfg.pop("weight_scale", 1.0)
+        self.weight_norm = cfg.pop("weight_norm", False)
+        self.learn_decays = cfg.pop("learn_decays", False)
+        self.dropout = cfg.pop("dropout", 0.0)
+        self.aug_drop = cfg.pop("aug_drop", 0.0)
+        self.aug_shift = cfg.pop("aug_shift", 0)
+        self.loss_kind = cfg.pop("loss", "rate")
+        self.rate_loss = SpikeRate(cfg.pop("true_rate", 0.5), cfg.pop("false_rate", 0.1))
+        self.reg_low, self.r_min = cfg.pop("reg_low", 0.0), cfg.pop("r_min", 0.02)
+        self.hidden = []
+
+    def build(self, kind, n_inputs, n_classes, settings):
+        net = BUILD(kind, n_inputs, n_classes, settings)
+        for block in net.blocks:
+            if self.learn_decays:
+                n = block.neuron
+                n.alpha_u = torch.nn.Parameter(n.alpha_u.clone())
+                n.alpha_v = torch.nn.Parameter(n.alpha_v.clone())
+            with torch.no_grad():
+                block.synapse.linear.weight.mul_(self.weight_scale)
+            if self.weight_norm:
+                torch.nn.utils.parametrizations.weight_norm(block.synapse.linear, dim=0)
+        for block in net.blocks[:-1]:
+            if self.dropout:
+                block.forward = self._dropped(block)
+            if self.reg_low:
+                block.register_forward_hook(self._keep_hidden)
+        if self.aug_drop or self.aug_shift:
+            net.forward = self._augmented(net, net.forward)
+        return net
+
+    def _dropped(self, block):
+        forward = block.forward
+        return lambda x: F.dropout(forward(x), self.dropout, block.training)
+
+    def _augmented(self, net, forward):
+        def run(x):
+            if net.training and self.aug_drop:
+                x = torch.binomial(x, torch.full_like(x, 1 - self.aug_drop))
+            if net.training and self.aug_shift:
+                x = shifted(x, self.aug_shift)
+            return forward(x)
+
+        return run
+
+    def _keep_hidden(self, module, inputs, output):
+        if module.training:
+            self.hidden.append(output)
+
+    def loss(self, kind, output, labels):
+        if self.loss_kind == "ce":
+            return F.cross_entropy(output.sum(-1), labels, reduction="sum")
+        total = self.rate_loss(output, labels)
+        for s in self.hidden:
+            total = (
+                total + self.reg_low * len(labels) * torch.relu(self.r_min - s.mean((0, 2))).mean()
+            )
+        self.hidden.clear()
+        return total
+
+
+BUILD = networks.build
+
+
+def main(cfg):
+    name, task = cfg.pop("name"), cfg.pop("task", "object")
+    source = Source(cfg.pop("data"))
+    inputs = source.spikes(task, cfg.pop("sensors", "all"), cfg.pop("bin_ms", None))
+    train, test = split(inputs.y, 0.7, cfg.pop("repeat", 0))
+    X = INPUT_TRANSFORMS[cfg.pop("input", "raw")](inputs.X, inputs.X[train])
+    torch.set_num_threads(cfg.pop("threads", 1))
+    options = {"epochs": cfg.pop("epochs", 12), "patience": 100, "seed": 0}
+    for key in ("learning_rate", "batch_size"):
+        if key in cfg:
+            options[key] = cfg.pop(key)
+    if cfg.pop("lava", False):
+        options["settings"] = dict(networks.LAVA_DL_SETTINGS)
+    weight_decay = cfg.pop("weight_decay", 0.0)
+    if weight_decay:
+        adamw = torch.optim.AdamW
+        estimator.torch.optim.Adam = lambda p, lr: adamw(p, lr=lr, weight_decay=weight_decay)
+    variant = Variant(cfg)
+    if cfg:
+        raise SystemExit("unknown keys: %s" % ", ".join(cfg))
+    networks.build, networks.loss = variant.build, variant.loss
+    classifier = estimator.Classifier("snn", progress=lambda r: print(json.dumps(r)), **options)
+    t0 = time.time()
+    classifier.fit(X[train], inputs.y[train], n_classes=len(inputs.classes))
+    history = classifier.history_
+    result = {
+        "name": name, "task": task, "test": classifier.score(X[test], inputs.y[test]),
+        "best_epoch": classifier.best_epoch_, "val": [h["val_accuracy"] for h in history],
+        "train": [h["train_accuracy"] for h in history], "seconds": time.time() - t0,
+    }  # fmt: skip
+    print("RESULT", json.dumps(result), flush=True)
+
+
+if __name__ == "__main__":
+    main(json.loads(sys.argv[1]))
