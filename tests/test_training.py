@@ -431,7 +431,8 @@ def test_bench_snn_json(capsys):
                  "1"]) == 0  # fmt: skip
     result = json.loads(capsys.readouterr().out)
     for key in ("fused_sample_steps_per_s", "torch_loop_sample_steps_per_s",
-                "speedup_vs_torch_loop"):  # fmt: skip
+                "speedup_vs_torch_loop", "lava_dl_sample_steps_per_s",
+                "lava_dl_cost_vs_fused"):  # fmt: skip
         assert result[key] > 0
     if result["snntorch_sample_steps_per_s"] is not None:
         assert result["speedup_vs_snntorch"] > 0

@@ -3,13 +3,15 @@ paper's network (inputs -> 128 -> 256 -> 512 -> 64 -> 14 CUBA-LIF blocks) on ran
 spikes, in sample-steps per second (batch x time steps / seconds), for
 
     fused      this package's network with the C neuron kernel (csrc/cuba.c)
-    torch      the same network with the neuron recurrence as a plain torch loop
+    lava-dl    the same in lava-dl's arithmetic (--lava-dl: integer neurons in C, 8-bit
+               weights)
+    torch      the same float network with the neuron recurrence as a plain torch loop
     snntorch   snnTorch: nn.Linear + snn.Synaptic per layer, stepped in Python, the usual way
                to write it; Synaptic with alpha = 1 - current decay, beta = 1 - voltage
                decay, the threshold, reset to zero without delay matches the CUBA-LIF neuron
                (its graph has no inter-layer delay, which costs nothing)
 
-measured side by side in one run: the three alternate, each repeat of each timed once, and
+measured side by side in one run: the four alternate, each repeat of each timed once, and
 the medians are compared. The figure is what training costs: the dense synapses' matrix
 products are included and dominate the fused kernel's time.
 """
@@ -93,6 +95,9 @@ def run(args):
     for backend in ("c", "torch"):
         net = SpikingClassifier(args.inputs, args.classes, HIDDEN, backend=backend)
         candidates["fused" if backend == "c" else "torch"] = (net, net.parameters)
+    lava = SpikingClassifier(args.inputs, args.classes, HIDDEN, quantize_weights=True,
+                             fixed_point=True, backend="c")  # fmt: skip
+    candidates["lava-dl"] = (lava, lava.parameters)
     snntorch_net = _snntorch_network(args.inputs, args.classes)
     if snntorch_net is not None:
         candidates["snntorch"] = (snntorch_net, snntorch_net.parameters)
@@ -107,9 +112,11 @@ def run(args):
         "batch": args.batch, "steps": args.steps, "inputs": args.inputs,
         "hidden": list(HIDDEN), "classes": args.classes, "threads": torch.get_num_threads(),
         "fused_sample_steps_per_s": round(rate["fused"]),
+        "lava_dl_sample_steps_per_s": round(rate["lava-dl"]),
         "torch_loop_sample_steps_per_s": round(rate["torch"]),
         "snntorch_sample_steps_per_s": round(rate["snntorch"]) if "snntorch" in rate else None,
         "speedup_vs_torch_loop": round(rate["fused"] / rate["torch"], 2),
+        "lava_dl_cost_vs_fused": round(rate["fused"] / rate["lava-dl"], 2),
         "speedup_vs_snntorch": round(rate["fused"] / rate["snntorch"], 2)
         if "snntorch" in rate else None,
     }  # fmt: skip
