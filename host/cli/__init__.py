@@ -20,6 +20,7 @@ from . import (
     receive,
     record,
     run,
+    score,
     simulate,
     train,
 )  # fmt: skip
@@ -27,7 +28,7 @@ from .common import CliError
 
 SUBCOMMANDS = (
     receive, decode, hil, flash, bench, simulate, dataset, import_cmd, plot, material, encode,
-    train, evaluate, export, run, demo, record,
+    train, evaluate, score, export, run, demo, record,
 )  # fmt: skip
 
 
