@@ -31,8 +31,9 @@ MODEL_KINDS = ("snn", "lstm", "transformer")
 #
 # The SNN's input_gain (snn/network.py input_gains, fitted on the training part): without it
 # the ten spindle afferents, which fire all the time (about 4 spikes per 40 ms bin against
-# 0.01-0.24 for the receptors of touch), dominate the first layer's drive; with it the
-# network learns several times faster per epoch (docs/evaluation/snn-recipe).
+# 0.01-0.24 for the receptors of touch), dominate the first layer's drive; with it (and
+# batch 8) object-pose validation reached 0.87 in 12 epochs instead of 0.55
+# (docs/evaluation/snn-recipe).
 DEFAULT_SETTINGS = {
     "snn": {"hidden": [128, 256, 512, 64], "neuron": dataclasses.asdict(CubaParams()),
             "quantize_weights": False, "fixed_point": False, "input_gain": True},
