@@ -13,9 +13,8 @@ import time
 from pathlib import Path
 
 from neurohand import micropython_port
+from neurohand.firmware_bundle import FIRMWARE
 
-ROOT = Path(__file__).resolve().parent.parent
-FIRMWARE = ROOT / "firmware"
 TARGET = Path(__file__).resolve().parent / "target"
 RESET_EXIT_CODE = 75  # hil_sim.target.machine.RESET_EXIT_CODE
 REBOOT_S = 0.3  # power-on to main.py on an ESP32 is a few hundred ms
@@ -50,7 +49,8 @@ class SimulatedDevice:
         return [sys.executable, str(TARGET / "cpython_boot.py"), str(FIRMWARE)]
 
     def start(self):
-        path = os.pathsep.join([str(TARGET), str(FIRMWARE), str(ROOT), str(self.workdir)])
+        shared = micropython_port.import_path()  # where `import shared_protocol` finds it
+        path = os.pathsep.join([str(TARGET), str(FIRMWARE), shared, str(self.workdir)])
         env = dict(os.environ, HIL_WORLD=self.world_path, HIL_BOOT=str(self.boots))
         env["MICROPYPATH" if self.interpreter == "micropython" else "PYTHONPATH"] = path
         self._stderr = open(self.workdir / ("stderr-%d.txt" % self.boots), "wb")

@@ -17,15 +17,17 @@ import time
 import urllib.request
 from pathlib import Path
 
+import hil_sim
 from hil_sim.faults import FaultPlan
 from hil_sim.run import write_world
 
 from .. import micropython_port
+from ..firmware_bundle import FIRMWARE
 
 NAME = "firmware"
 HELP = "cost of the firmware's sample step in the MicroPython unix port, and for an ESP32"
 
-ROOT = Path(__file__).resolve().parents[2]
+TARGET = Path(hil_sim.__file__).resolve().parent / "target"
 _SCRIPT = Path(__file__).with_name("micropython_firmware.py")
 PYSTONE_RELEASE = "https://pypi.org/pypi/micropython-pystone-lowmem/json"  # 3.4.2-4
 PYSTONE_LOOPS = 50_000  # the default 500 take 2 ms here: too short to time
@@ -79,7 +81,7 @@ def run(args):
         world = write_world(work, "/dev/null", FaultPlan(), 60, 1, 0, time.monotonic_ns() // 1000)
         proc = micropython_port.run_script(
             _SCRIPT, args.samples,
-            extra_path=[ROOT / "hil_sim" / "target", ROOT / "firmware", ROOT, work],
+            extra_path=[TARGET, FIRMWARE, work],
             env={"HIL_WORLD": str(world), "HIL_BOOT": "0"}, cwd=work,
         )  # fmt: skip
     if proc.returncode != 0:
