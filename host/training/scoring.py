@@ -40,8 +40,9 @@ def _inputs(model, source):
 def _check_channels(expected, found):
     if list(found) == list(expected):
         return
-    missing = [c for c in expected if c not in set(found)]
-    extra = [c for c in found if c not in set(expected)]
+    found_set, expected_set = set(found), set(expected)
+    missing = [c for c in expected if c not in found_set]
+    extra = [c for c in found if c not in expected_set]
     if not missing and not extra:
         raise ScoringError("the data has the model's %d input channels in another order"
                            % len(expected))  # fmt: skip
