@@ -8,6 +8,7 @@ import math
 import pytest
 from conftest import ROOT, TESTS
 
+from neurohand.bench.firmware import device_script
 from neurohand.encoders.spindle import DEFAULT_PARAMS
 
 FIRMWARE = ROOT / "firmware"
@@ -127,3 +128,21 @@ def test_schedule_accumulates_no_error(firmware_check, rate_mhz, slots):
 
 def test_encoder_hot_path_allocates_nothing(firmware_check):
     assert firmware_check("alloc", 3000)["heap_bytes"] == 0
+
+
+# SHA-256 of every byte the firmware writes in N sample steps on the benchmark's fake bus
+# (seed 1), recorded from the firmware before its hot path was rewritten for speed
+# (commit f9654d3): the same digest is the same frames, spikes and spike times.
+WIRE_DIGESTS = {
+    (150_000, 3000): "947d95778a260baf470587526d768fb61da540b4e7548631986f721d475b734b",
+    (500_000, 3000): "6c662c0fc9e17a216af4545c733aafa3952ddbf8200a357e7ea04d0e96e0140c",
+    (37_000, 1000): "f8ef73f789c689744d3e9b26ec8641b5fcb7c49ec733ea8050fbaf67b517e679",
+    (1_000, 60): "4b631446519b570d22945361711f2fb87be99f8c8232ee77a90a47f21c021d95",
+}
+
+
+@pytest.mark.parametrize("rate_mhz, samples", sorted(WIRE_DIGESTS))
+def test_the_same_seed_gives_the_same_bytes_on_the_wire(rate_mhz, samples):
+    out = device_script("digest", samples, rate_mhz)
+    assert out["spikes"] > 0
+    assert out["sha256"] == WIRE_DIGESTS[rate_mhz, samples]

@@ -72,21 +72,26 @@ def _unix_pystones():
     return None
 
 
-def run(args):
-    exe = micropython_port.find_micropython()
-    if exe is None:
-        raise FileNotFoundError("micropython not found; " + micropython_port.INSTALL_HINT)
+def device_script(mode, samples, rate_mhz):
+    """Run micropython_firmware.py's `mode` (time or digest) on the simulated board in the
+    unix port; returns its JSON result."""
     with tempfile.TemporaryDirectory(prefix="neurohand-bench-") as tmp:
         work = Path(tmp)
         world = write_world(work, "/dev/null", FaultPlan(), 60, 1, 0, time.monotonic_ns() // 1000)
         proc = micropython_port.run_script(
-            _SCRIPT, args.samples,
+            _SCRIPT, mode, samples, rate_mhz,
             extra_path=[TARGET, FIRMWARE, work],
             env={"HIL_WORLD": str(world), "HIL_BOOT": "0"}, cwd=work,
         )  # fmt: skip
     if proc.returncode != 0:
         raise RuntimeError("firmware benchmark failed: " + (proc.stderr or proc.stdout)[-800:])
-    result = json.loads(proc.stdout.strip().splitlines()[-1])
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def run(args):
+    if micropython_port.find_micropython() is None:
+        raise FileNotFoundError("micropython not found; " + micropython_port.INSTALL_HINT)
+    result = device_script("time", args.samples, 150_000)
     pystones = _unix_pystones()
     firmware_us = result["us_per_sample"] - result["fake_bus_us_per_sample"]
     wire_us = 5 * I2C_BITS_PER_SENSOR / I2C_HZ * 1e6

@@ -1,20 +1,26 @@
 """Runs under the MicroPython unix port: the firmware's sample step, timed and weighed.
 
-Usage: micropython micropython_firmware.py N_SAMPLES   (with HIL_WORLD set and the firmware,
-hil_sim/target and the repository on MICROPYPATH)
+Usage (with HIL_WORLD set and the firmware, hil_sim/target and the repository on MICROPYPATH):
+
+    micropython micropython_firmware.py time N_SAMPLES RATE_MHZ
+    micropython micropython_firmware.py digest N_SAMPLES RATE_MHZ
 
 Builds the firmware's Device on the simulated board, then swaps its I2C bus for a fake one
 that answers instantly and allocates nothing, so that what is timed is the firmware's own
-work per 150 Hz sample step: five mux selects and sensor reads through the real drivers, the
-spindle encoder, the spike windows, framing and the (discarded) serial write. Prints one JSON
-line: microseconds per step, heap growth after a collection, and bytes allocated per step
-with the collector off.
+work per sample step: five mux selects and sensor reads through the real drivers, the
+spindle encoder, the spike windows, framing and the (discarded) serial write. The HIL's
+debug spike log is off, as on a real hand. `time` prints one JSON line: microseconds per
+step, heap growth after a collection, and bytes allocated per step with the collector off.
+`digest` prints the SHA-256 of every byte the device writes over N steps (the world's seed
+fixes the spike trains): the same digest is the same bytes on the wire.
 """
 
 import gc
+import hashlib
 import json
 import sys
 import time
+from binascii import hexlify
 
 import app
 import config
@@ -47,6 +53,31 @@ class NullLink:
         return n
 
 
+class HashLink:
+    def __init__(self):
+        self.sha = hashlib.sha256()
+        self.bytes = 0
+
+    def write(self, buf, n):
+        self.sha.update(memoryview(buf)[:n])
+        self.bytes += n
+        return n
+
+
+def build(rate_mhz, link):
+    device = app.Device(config)
+    device.windows.spike_log = None
+    fake = FakeI2C()
+    device.i2c = fake
+    device.mux.i2c = fake
+    for f in device.fingers:
+        f.driver.i2c = fake
+    if rate_mhz != device.schedule.rate_mhz:
+        device._set_rate(rate_mhz)
+    device.sender.write = link.write
+    return device, fake
+
+
 def step(device):
     schedule = device.schedule
     period = schedule.next_period_us()
@@ -55,16 +86,9 @@ def step(device):
     schedule.advance()
 
 
-def main():
-    n = int(sys.argv[1])
-    device = app.Device(config)
-    fake = FakeI2C()
-    device.i2c = fake
-    device.mux.i2c = fake
-    for f in device.fingers:
-        f.driver.i2c = fake
+def timed(n, rate_mhz):
     sink = NullLink()
-    device.sender.write = sink.write
+    device, fake = build(rate_mhz, sink)
     for _ in range(200):  # warm up: windows filled, buffers touched
         step(device)
     gc.collect()
@@ -94,21 +118,34 @@ def main():
         for _ in range(int(per_step + 0.5)):
             fake.readfrom_into(0x12, buf)
     bus_us = time.ticks_diff(time.ticks_us(), start) / n
-    print(
-        json.dumps(
-            {
-                "us_per_sample": elapsed / n,
-                "fake_bus_us_per_sample": bus_us,
-                "samples": n,
-                "heap_growth_bytes": growth,
-                "allocated_bytes_per_sample": allocated / probe,
-                "spikes": device.windows.spikes,
-                "frames": device.sender.frames_sent,
-                "bytes": sink.bytes,
-                "i2c_reads_per_sample": per_step,
-            }
-        )
-    )
+    return {
+        "us_per_sample": elapsed / n,
+        "fake_bus_us_per_sample": bus_us,
+        "samples": n,
+        "rate_mhz": device.schedule.rate_mhz,
+        "heap_growth_bytes": growth,
+        "allocated_bytes_per_sample": allocated / probe,
+        "spikes": device.windows.spikes,
+        "frames": device.sender.frames_sent,
+        "bytes": sink.bytes,
+        "i2c_reads_per_sample": per_step,
+    }
 
 
-main()
+def digest(n, rate_mhz):
+    link = HashLink()
+    device, _ = build(rate_mhz, link)
+    for _ in range(n):
+        step(device)
+    return {
+        "sha256": hexlify(link.sha.digest()).decode(),
+        "bytes": link.bytes,
+        "spikes": device.windows.spikes,
+        "frames": device.sender.frames_sent,
+    }
+
+
+MODES = {"time": timed, "digest": digest}
+
+if __name__ == "__main__":
+    print(json.dumps(MODES[sys.argv[1]](int(sys.argv[2]), int(sys.argv[3]))))
