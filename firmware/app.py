@@ -16,6 +16,7 @@ import time
 from array import array
 
 import machine
+import micropython
 
 from drivers.tca9548a import TCA9548A
 from link import open_link
@@ -82,6 +83,8 @@ class Device:
         n = len(self.fingers)
         self.schedule = Schedule(config.SAMPLE_RATE_MHZ, config.TICK_US)
         self.encoder = SpindleEncoder(n, config.SPINDLE, self.schedule.next_period_us())
+        self.lengths = array("i", [0] * n)  # each sample's normalised lengths, Q12
+        self.present = bytearray(n)  # 1 where the sensor answered
         spike_log = open(config.SPIKE_LOG_PATH, "wb") if config.SPIKE_LOG_PATH else None
         self.windows = WindowRing(
             2 * n, config.WINDOW_TICKS, self._window_depth(), self.sender, spike_log
@@ -217,16 +220,24 @@ class Device:
 
     # --- the sample slot --------------------------------------------------------------
 
+    @micropython.native
     def sample(self):
         rate_hz = self.schedule.rate_mhz // 1000
         now_ms = time.ticks_ms()
+        mux = self.mux
+        lengths = self.lengths
+        present = self.present
         answered = 0
+        i = 0
         for f in self.fingers:
-            if f.sample(self.mux, rate_hz, now_ms):
-                self.encoder.update(f.index, f.l_q12)
+            if f.sample(mux, rate_hz, now_ms):
+                lengths[i] = f.l_q12
+                present[i] = 1
                 answered += 1
             else:
-                self.encoder.silence(f.index)
+                present[i] = 0
+            i += 1
+        self.encoder.update(lengths, present)
         if answered == 0:
             self.bus_failures += 1
             if self.bus_failures % 50 == 1:
@@ -250,6 +261,7 @@ class Device:
             scl=machine.Pin(c.I2C_SCL_PIN), sda=machine.Pin(c.I2C_SDA_PIN), freq=c.I2C_FREQ_HZ
         )
 
+    @micropython.native
     def slot(self):
         """The work of one due slot; skips (and counts) slots the loop was too late for,
         carrying the spike trains through them at the last rates."""
@@ -265,6 +277,7 @@ class Device:
         self._spikes(period)
         schedule.advance()
 
+    @micropython.native
     def _spikes(self, period):
         if not self.streaming:
             return

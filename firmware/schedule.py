@@ -26,6 +26,7 @@ class Schedule:
         self._remainder = 1_000_000_000 % rate_mhz
         self._carry = 0
 
+    @micropython.native
     def next_period_us(self):
         """Length of the current slot in microseconds (the base period, one more when the
         remainder has built up)."""
@@ -48,6 +49,7 @@ class Schedule:
         self.slots += 1
         return period
 
+    @micropython.native
     def late_us(self, now_us):
         """How far past the current slot's due time now is (negative: early)."""
         return time.ticks_diff(now_us, self.due_us)

@@ -113,9 +113,11 @@ class Finger:
             except OSError:
                 self._fault(now_ms)
                 return False
+        driver = self.driver
         try:
-            self._select(mux)
-            if not self.driver.read():
+            if self.channel != NO_CHANNEL:
+                mux.select(self.channel)
+            if not driver.read():
                 return False
         except OSError:
             self._fault(now_ms)
@@ -123,7 +125,7 @@ class Finger:
         if self.state != SENSOR_OK:
             self.state = SENSOR_OK
             self.backoff_ms = self.retry_first
-        self.l_q12 = ((self.driver.stretch_raw - self.rest) << 12) // self.span
+        self.l_q12 = ((driver.stretch_raw - self.rest) << 12) // self.span
         return True
 
     def _fault(self, now_ms):

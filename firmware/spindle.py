@@ -22,8 +22,13 @@ an Exp(1) draw; an interval consumes rate x duration of it and emits a spike whe
 need runs out. The cost grows with samples and spikes, not with the tick.
 
 Fixed point, so that nothing allocates (floats are heap objects on the ESP32): lengths in
-Q12, stretch, velocity and rates in Q8 (x256), intensities in 1/4096 of a spike; every
-product stays below 2**30, MicroPython's small-int range on 32-bit ports.
+Q12, stretch, velocity and rates in Q8 (x256), intensities in 1/4096 of a spike. The hot
+path is viper code (machine-word integers), and every intermediate stays below 2**30, the
+small-int range of MicroPython on 32-bit ports, for every sample rate the firmware accepts
+and every parameter inside ENCODER_PARAM_RANGES (tests/test_firmware_ranges.py checks each
+operation at the extremes). The products that would not fit are split exactly:
+a * b >> n == (a >> n) * b + ((a & (2**n - 1)) * b >> n) for integers of either sign. Under
+CPython (the host's encoder runs this module) the same code gives the same integers.
 """
 
 import math
@@ -31,9 +36,38 @@ from array import array
 from random import getrandbits
 
 import micropython
+from micropython import const
 
-_EXP_BITS = 10  # Exp(1) by inverse CDF: 1024-entry table, interpolated with 10 more bits
-_UNITS = 4096  # intensity units per spike
+from shared_protocol.compat import ptr8, ptr16, ptr32  # viper's casts; CPython's stand-ins
+from shared_protocol.constants import ENCODER_PARAM_NAMES, ENCODER_PARAM_RANGES
+
+_EXP_BITS = const(10)  # Exp(1) by inverse CDF: 1024-entry table, interpolated with 10 more bits
+_EXP_MASK = const(1023)
+_UNITS = const(4096)  # intensity units per spike
+# rate (Hz x 16) x period (us) / _US_HZ16_PER_UNIT = intensity units: 16e6 / 4096 = 3906.25,
+# rounded down since version 0.1.0 (the rates come out 0.006 % high), kept for the same spikes.
+_US_HZ16_PER_UNIT = const(3906)
+_SMALL_INT = const(0x3FFFFFFF)  # 2**30 - 1
+_DS_MAX = const(16384)  # largest stretch step per sample, Q8 (64 mm): a glitch, not a finger
+_L_MAX = const(8192)  # normalised length clamp, Q12 (twice full flexion)
+
+# The fixed-point coefficients, one array('i') that the viper code reads through a pointer
+# (one attribute lookup per call instead of one per coefficient). All are non-negative
+# except the signed ones, which are stored with this offset (viper loads do not sign-extend).
+_SIGNED = const(0x20000000)
+_IA0 = const(0)  # Ia base rate, Q8 Hz (+ _SIGNED)
+_IA_LEN = const(1)  # Ia length gain, Q8 Hz/mm (+ _SIGNED)
+_IA_VEL = const(2)  # Ia velocity gain, Q8
+_II0 = const(3)  # II base rate, Q8 Hz (+ _SIGNED)
+_II_LEN = const(4)  # II length gain, Q8 Hz/mm (+ _SIGNED)
+_FUS_IA = const(5)  # fusimotor drive's Ia rate, Q8 Hz
+_FUS_II = const(6)  # fusimotor drive's II rate, Q8 Hz
+_EXC = const(7)  # excursion, Q8 mm
+_MAX = const(8)  # rate ceiling, Q8 Hz
+_ALPHA = const(9)  # velocity filter weight, Q12
+_PER_S_HI = const(10)  # samples per second, Q8: the integer part
+_PER_S_LO = const(11)  # and the fraction (low 8 bits)
+_N_COEFFICIENTS = const(12)
 
 
 def _exp_table():
@@ -55,25 +89,38 @@ _EXP = _exp_table()
 _POW06 = _pow06_table()
 
 
-@micropython.native
-def draw_exp():
+@micropython.viper
+def draw_exp() -> int:
     """An Exp(1) variate in 1/4096 units (at least 1)."""
-    u = getrandbits(2 * _EXP_BITS)
+    table = ptr16(_EXP)
+    u = int(getrandbits(2 * _EXP_BITS))
     i = u >> _EXP_BITS
-    a = _EXP[i]
-    e = a + (((_EXP[i + 1] - a) * (u & ((1 << _EXP_BITS) - 1))) >> _EXP_BITS)
+    a = int(table[i])
+    e = a + (((int(table[i + 1]) - a) * (u & _EXP_MASK)) >> _EXP_BITS)
     return e if e > 0 else 1
 
 
-@micropython.native
-def pow06_q10(v_q8):
+@micropython.viper
+def pow06_q10(v_q8: int) -> int:
     """|v| ** 0.6 in Q10, v in mm/s Q8."""
-    x = (v_q8 if v_q8 >= 0 else -v_q8) >> 5  # mm/s in 1/8
+    x = (v_q8 if v_q8 >= 0 else 0 - v_q8) >> 5  # mm/s in 1/8
     shift = 0
     while x >= 1024:
         x >>= 5
         shift += 3
-    return _POW06[x] << shift
+    return int(ptr16(_POW06)[x]) << shift
+
+
+@micropython.viper
+def _mul_div(a: int, b: int, c: int) -> int:
+    """a * b // c, exact, for 0 <= a <= c < 2**22 and 0 <= b < 2**21, with every
+    intermediate below 2**30: long division of a * b by c in three 7-bit digits of b."""
+    t = a * (b >> 14)
+    q = t // c
+    t = ((t - q * c) << 7) + a * ((b >> 7) & 127)
+    q = (q << 7) + t // c
+    t = ((t % c) << 7) + a * (b & 127)
+    return (q << 7) + t // c
 
 
 class SpindleEncoder:
@@ -82,89 +129,148 @@ class SpindleEncoder:
     def __init__(self, n_sensors, params, period_us):
         self.n_sensors = n_sensors
         n = 2 * n_sensors
-        self.s_q8 = array("i", [0] * n_sensors)
-        self.v_q8 = array("i", [0] * n_sensors)
+        # Stretch and velocity (Q8) + _SIGNED, per sensor: see stretch_q8 and velocity_q8.
+        self._s = array("i", [_SIGNED] * n_sensors)
+        self._v = array("i", [_SIGNED] * n_sensors)
         self.live = bytearray(n_sensors)  # 0: no previous sample (sensor new or faulted)
         self.rate_q4 = array("i", [0] * n)  # Hz x 16, for the Poisson step
         self.need = array("i", [draw_exp() for _ in range(n)])
+        self.k = array("i", [0] * _N_COEFFICIENTS)
         self.params = {}
         self.period_us = period_us
         self.set_params(params)
 
     def set_params(self, params):
-        """Take encoder parameters (names of shared_protocol ENCODER_PARAM_NAMES)."""
+        """Take encoder parameters (names of shared_protocol ENCODER_PARAM_NAMES); ValueError,
+        and nothing changed, for an unknown name or a value outside ENCODER_PARAM_RANGES."""
+        for name, value in params.items():
+            if name not in ENCODER_PARAM_NAMES:
+                raise ValueError("unknown encoder parameter %r" % name)
+            low, high = ENCODER_PARAM_RANGES[ENCODER_PARAM_NAMES.index(name)]
+            if not low <= value <= high:  # also refuses NaN
+                raise ValueError("%s must be in %s..%s" % (name, low, high))
         self.params.update(params)
         p = self.params
-        self._ia0 = int(p["ia_base_hz"] * 256)
-        self._ia_len = int(p["ia_length_hz_per_mm"] * 256)
-        self._ia_vel = int(p["ia_velocity_gain"] * 256)
-        self._ii0 = int(p["ii_base_hz"] * 256)
-        self._ii_len = int(p["ii_length_hz_per_mm"] * 256)
-        self._fus_ia = int(p["fusimotor"] * 50 * 256)
-        self._fus_ii = int(p["fusimotor"] * 20 * 256)
-        self._exc_q8 = int(p["excursion_mm"] * 256)
-        self._max_q8 = int(p["rate_max_hz"] * 256)
+        k = self.k
+        k[_IA0] = int(p["ia_base_hz"] * 256) + _SIGNED
+        k[_IA_LEN] = int(p["ia_length_hz_per_mm"] * 256) + _SIGNED
+        k[_IA_VEL] = int(p["ia_velocity_gain"] * 256)
+        k[_II0] = int(p["ii_base_hz"] * 256) + _SIGNED
+        k[_II_LEN] = int(p["ii_length_hz_per_mm"] * 256) + _SIGNED
+        k[_FUS_IA] = int(p["fusimotor"] * 50 * 256)
+        k[_FUS_II] = int(p["fusimotor"] * 20 * 256)
+        k[_EXC] = int(p["excursion_mm"] * 256)
+        k[_MAX] = int(p["rate_max_hz"] * 256)
         self.set_period(self.period_us)
 
     def set_period(self, period_us):
+        """Take a new sample interval: the velocity filter's weight and the rate scale."""
         self.period_us = period_us
         tau_us = self.params["velocity_tau_ms"] * 1000
-        self._alpha_q12 = int(4096 * period_us / (tau_us + period_us))
-        self._per_s_q8 = int(256_000_000 / period_us)  # samples per second, Q8
+        per_s_q8 = int(256_000_000 / period_us)  # samples per second, Q8
+        k = self.k
+        k[_ALPHA] = int(4096 * period_us / (tau_us + period_us))
+        k[_PER_S_HI] = per_s_q8 >> 8
+        k[_PER_S_LO] = per_s_q8 & 255
 
-    @micropython.native
-    def update(self, i, l_q12):
-        """A new normalised length (Q12) of sensor i: recompute its two rates."""
-        if l_q12 > 8192:
-            l_q12 = 8192
-        elif l_q12 < -8192:
-            l_q12 = -8192
-        s = (l_q12 * self._exc_q8) >> 12
-        if self.live[i]:
-            ds = s - self.s_q8[i]
-            if ds > 16384:
-                ds = 16384
-            elif ds < -16384:
-                ds = -16384
-            v = self.v_q8[i]
-            v += (((ds * self._per_s_q8) >> 8) - v) * self._alpha_q12 >> 12
-        else:
-            v = 0
-            self.live[i] = 1
-        self.s_q8[i] = s
-        self.v_q8[i] = v
-        vel = (self._ia_vel * pow06_q10(v)) >> 10
-        ia = self._ia0 + ((self._ia_len * s) >> 8) + (vel if v >= 0 else -vel) + self._fus_ia
-        ii = self._ii0 + ((self._ii_len * s) >> 8) + self._fus_ii
-        top = self._max_q8
-        self.rate_q4[2 * i] = (0 if ia < 0 else (top if ia > top else ia)) >> 4
-        self.rate_q4[2 * i + 1] = (0 if ii < 0 else (top if ii > top else ii)) >> 4
+    def stretch_q8(self, i):
+        """Sensor i's last stretch, mm Q8."""
+        return self._s[i] - _SIGNED
 
-    def silence(self, i):
-        """Sensor i gave no reading: its afferents fall silent until it is back."""
-        self.live[i] = 0
-        self.rate_q4[2 * i] = 0
-        self.rate_q4[2 * i + 1] = 0
+    def velocity_q8(self, i):
+        """Sensor i's filtered stretch velocity, mm/s Q8."""
+        return self._v[i] - _SIGNED
 
-    @micropython.native
-    def emit(self, tick, sub_us, tick_us, sink):
+    @micropython.viper
+    def update(self, lengths, present):
+        """A new sample of every sensor: normalised lengths (Q12, an array("i")) where
+        present[i] (a bytearray) is 1; sensors with present[i] 0 gave no reading, and their
+        afferents fall silent until they are back. Recomputes the rates.
+
+        Bounds (|l| <= 2**13, excursion <= 50 mm, <= 500 samples/s): |s| <= 25600,
+        |ds| <= 2**14, |x| = |ds| samples/s < 2**23.1, |x - v| < 2**24.1; the products below
+        stay under 2**27."""
+        k = ptr32(self.k)
+        s_state = ptr32(self._s)
+        v_state = ptr32(self._v)
+        live = ptr8(self.live)
+        here = ptr8(present)
+        rates = ptr32(self.rate_q4)
+        exc = int(k[_EXC])
+        per_s_hi = int(k[_PER_S_HI])
+        per_s_lo = int(k[_PER_S_LO])
+        alpha = int(k[_ALPHA])
+        gain = int(k[_IA_VEL])
+        top = int(k[_MAX])
+        for i in range(int(self.n_sensors)):
+            if not here[i]:
+                live[i] = 0
+                rates[2 * i] = 0
+                rates[2 * i + 1] = 0
+                continue
+            l_q12 = int(lengths[i])  # signed: through the array itself
+            if l_q12 > _L_MAX:
+                l_q12 = _L_MAX
+            elif l_q12 < 0 - _L_MAX:
+                l_q12 = 0 - _L_MAX
+            s = (l_q12 * exc) >> 12
+            if live[i]:
+                ds = s - (int(s_state[i]) - _SIGNED)
+                if ds > _DS_MAX:
+                    ds = _DS_MAX
+                elif ds < 0 - _DS_MAX:
+                    ds = 0 - _DS_MAX
+                v = int(v_state[i]) - _SIGNED
+                # x = ds * per_s_q8 >> 8, split; then v += (x - v) * alpha >> 12, split
+                x = ds * per_s_hi + ((ds * per_s_lo) >> 8)
+                d = x - v
+                v += (d >> 12) * alpha + (((d & 4095) * alpha) >> 12)
+            else:
+                v = 0
+                live[i] = 1
+            s_state[i] = s + _SIGNED
+            v_state[i] = v + _SIGNED
+            p = int(pow06_q10(v))
+            vel = (p >> 10) * gain + (((p & 1023) * gain) >> 10)  # gain * p >> 10, split
+            ia = int(k[_IA0]) - _SIGNED + (((int(k[_IA_LEN]) - _SIGNED) * s) >> 8)
+            ia += int(k[_FUS_IA]) + (vel if v >= 0 else 0 - vel)
+            ii = int(k[_II0]) - _SIGNED + (((int(k[_II_LEN]) - _SIGNED) * s) >> 8)
+            ii += int(k[_FUS_II])
+            rates[2 * i] = (0 if ia < 0 else (top if ia > top else ia)) >> 4
+            rates[2 * i + 1] = (0 if ii < 0 else (top if ii > top else ii)) >> 4
+
+    @micropython.viper
+    def emit(self, tick: int, sub_us: int, tick_us: int, sink) -> int:
         """Draw the spikes of the interval of period_us starting at session time
         tick * tick_us + sub_us, with the current rates; sink.add(neuron, tick) for each,
-        in time order per neuron. Returns the number of spikes."""
-        period = self.period_us
-        need = self.need
-        rates = self.rate_q4
+        in time order per neuron. Returns the number of spikes.
+
+        lam, the interval's intensity, is rate x period split at _US_HZ16_PER_UNIT (exact,
+        < 2**22). A spike's place in the interval, used x period // lam, is one product when
+        that fits a small int (always at 62 samples/s and faster) and _mul_div's long
+        division otherwise: the same integers either way."""
+        period = int(self.period_us)
+        period_hi = period // _US_HZ16_PER_UNIT
+        period_lo = period - period_hi * _US_HZ16_PER_UNIT
+        lam_exact = _SMALL_INT // period
+        need = ptr32(self.need)
+        rates = ptr32(self.rate_q4)
         count = 0
-        for j in range(2 * self.n_sensors):
-            lam = rates[j] * period // 3906  # intensity of the interval, 1/4096 spikes
+        for j in range(2 * int(self.n_sensors)):
+            rate = rates[j]
+            lam = rate * period_hi + (rate * period_lo) // _US_HZ16_PER_UNIT
             if lam <= 0:
                 continue
             left = need[j]
             used = 0
             while left <= lam - used:
                 used += left
-                sink.add(j, tick + (sub_us + used * period // lam) // tick_us)
+                if lam <= lam_exact:
+                    at = used * period // lam
+                else:
+                    at = int(_mul_div(used, period, lam))
+                sink.add(j, tick + (sub_us + at) // tick_us)
                 count += 1
-                left = draw_exp()
+                left = int(draw_exp())
             need[j] = left - (lam - used)
         return count

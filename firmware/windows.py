@@ -1,53 +1,98 @@
 """The open SPIKES windows: spikes of a sample interval land in the window of their tick,
-and a window is sent once time has passed its end."""
+and a window is sent once time has passed its end.
+
+The ring keeps every window's spike trains in two flat arrays, so that placing a spike is
+pointer arithmetic (no per-window objects); the SpikeWindow of each slot is a view into
+them, for sending.
+"""
 
 import struct
+from array import array
 
 import micropython
+from micropython import const
 
-from shared_protocol.sender import SpikeWindow
+from shared_protocol.compat import ptr32
+from shared_protocol.sender import SpikeWindow, place_spike
+
+_FIRST = const(0)  # index of the oldest open window (window k starts at k * window_ticks)
+_WINDOW = const(1)  # ticks per window
+_DEPTH = const(2)  # windows in the ring
+_NEURONS = const(3)
+_SPIKES = const(4)  # spikes placed
+_DROPPED = const(5)  # spikes merged into a neuron's spike in the same tick, or off the ring
 
 
 class WindowRing:
     def __init__(self, n_neurons, window_ticks, depth, sender, spike_log=None):
         self.window_ticks = window_ticks
         self.depth = depth
-        self.windows = [SpikeWindow(n_neurons, window_ticks) for _ in range(depth)]
+        self._state = array("i", [0, window_ticks, depth, n_neurons, 0, 0])
+        self._counts = array("H", [0] * (depth * n_neurons))
+        self._positions = bytearray(depth * n_neurons * window_ticks)
+        counts = memoryview(self._counts)
+        positions = memoryview(self._positions)
+        per_window = n_neurons * window_ticks
+        self.windows = [
+            SpikeWindow(
+                n_neurons,
+                window_ticks,
+                counts[k * n_neurons : (k + 1) * n_neurons],
+                positions[k * per_window : (k + 1) * per_window],
+            )
+            for k in range(depth)
+        ]
         self.sender = sender
-        self.first = 0  # index of the oldest open window (window k starts at k * window_ticks)
-        self.spikes = 0
-        self.dropped = 0
         self.spike_log = spike_log  # gets (u32 tick, u16 neuron) per spike sent, or None
         self._record = bytearray(6)
+
+    @property
+    def first(self):
+        return self._state[_FIRST]
+
+    @property
+    def spikes(self):
+        return self._state[_SPIKES]
+
+    @property
+    def dropped(self):
+        return self._state[_DROPPED]
 
     def restart(self, tick):
         """Drop everything open and start with the window holding tick."""
         for window in self.windows:
             window.clear()
-        self.first = tick // self.window_ticks
+        self._state[_FIRST] = tick // self.window_ticks
 
-    @micropython.native
-    def add(self, neuron, tick):
-        k = tick // self.window_ticks
-        if k - self.first >= self.depth or k < self.first:
-            self.dropped += 1  # cannot happen with depth from the period; counted if it does
+    @micropython.viper
+    def add(self, neuron: int, tick: int):
+        state = ptr32(self._state)
+        w = int(state[_WINDOW])
+        depth = int(state[_DEPTH])
+        first = int(state[_FIRST])
+        k = tick // w
+        if k - first >= depth or k < first:
+            state[_DROPPED] = int(state[_DROPPED]) + 1  # cannot happen with depth from the period
             return
-        if self.windows[k % self.depth].add(neuron, tick - k * self.window_ticks):
-            self.spikes += 1
+        train = (k % depth) * int(state[_NEURONS]) + neuron
+        if int(place_spike(self._counts, self._positions, train, w, tick - k * w)):
+            state[_SPIKES] = int(state[_SPIKES]) + 1
         else:
-            self.dropped += 1
+            state[_DROPPED] = int(state[_DROPPED]) + 1
 
     @micropython.native
     def flush_before(self, tick):
         """Send every window that ends at or before tick."""
+        state = self._state
         w = self.window_ticks
-        while (self.first + 1) * w <= tick:
-            window = self.windows[self.first % self.depth]
+        while (state[_FIRST] + 1) * w <= tick:
+            first = state[_FIRST]
+            window = self.windows[first % self.depth]
             if self.spike_log is not None:
-                self._log(self.first * w, window)  # before sending: a reset may cut in
-            self.sender.send_spikes(self.first * w, window)
+                self._log(first * w, window)  # before sending: a reset may cut in
+            self.sender.send_spikes(first * w, window)
             window.clear()
-            self.first += 1
+            state[_FIRST] = first + 1
 
     def _log(self, t0, window):
         record = self._record

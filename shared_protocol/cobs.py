@@ -7,7 +7,7 @@ zero. The zero implied by the last piece is the frame delimiter itself. Overhead
 254 bytes of body, at least one.
 """
 
-from .compat import micropython
+from .compat import micropython, ptr8
 
 
 def encoded_size_max(n):
@@ -21,11 +21,20 @@ def encode_into(src, n, dst, dst_start=0):
 
     No delimiter is written. dst must hold encoded_size_max(n) bytes from dst_start.
     """
+    if n > len(src) or dst_start + encoded_size_max(n) > len(dst):
+        raise ValueError("COBS buffers too small")
+    return _encode(src, n, dst, dst_start)
+
+
+@micropython.viper
+def _encode(src_obj, n: int, dst_obj, dst_start: int) -> int:
+    src = ptr8(src_obj)
+    dst = ptr8(dst_obj)
     code_at = dst_start
     out = dst_start + 1
     code = 1
     for i in range(n):
-        byte = src[i]
+        byte = int(src[i])
         if byte:
             dst[out] = byte
             out += 1

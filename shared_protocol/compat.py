@@ -1,7 +1,11 @@
 """What MicroPython provides built in and CPython does not, for the shared source.
 
-`@micropython.native` asks MicroPython's compiler for machine code (it reads the decorator by
-name, at compile time); under CPython it leaves the function as it is.
+`@micropython.native` and `@micropython.viper` ask MicroPython's compiler for machine code (it
+reads the decorators by name, at compile time); under CPython they leave the function as it
+is. In viper code, ptr8/ptr16/ptr32(buf) are compiled in as raw pointers into a buffer,
+whatever the module binds to those names; under CPython the buffer is indexed itself. Viper
+loads are unsigned (ptr32 does not sign-extend on a 64-bit port), so the shared source puts
+only non-negative values behind them.
 """
 
 try:
@@ -14,5 +18,16 @@ except ImportError:  # CPython
             return function
 
         @staticmethod
+        def viper(function):
+            return function
+
+        @staticmethod
         def const(value):
             return value
+
+
+def _buffer(buf):
+    return buf
+
+
+ptr8 = ptr16 = ptr32 = _buffer

@@ -126,6 +126,19 @@ ENCODER_PARAM_NAMES = (
     "velocity_tau_ms",
     "rate_max_hz",
 )
+# What the device accepts for each, in order: the ranges inside which its fixed-point
+# spindle arithmetic stays exact and within small ints (firmware/spindle.py).
+ENCODER_PARAM_RANGES = (
+    (-1000.0, 1000.0),  # ia_base_hz
+    (-100.0, 100.0),  # ia_length_hz_per_mm
+    (0.0, 100.0),  # ia_velocity_gain
+    (-1000.0, 1000.0),  # ii_base_hz
+    (-100.0, 100.0),  # ii_length_hz_per_mm
+    (0.0, 1.0),  # fusimotor
+    (0.0, 50.0),  # excursion_mm
+    (0.1, 10000.0),  # velocity_tau_ms
+    (0.0, 1000.0),  # rate_max_hz
+)
 
 # ACK result codes.
 ACK_OK = const(0)

@@ -9,6 +9,7 @@ sending a frame allocates nothing.
 """
 
 from . import cobs
+from .compat import micropython
 from .constants import CRC_SIZE, HEADER_SIZE, MAX_BODY, MAX_PAYLOAD, MAX_WIRE, PROTOCOL_VERSION
 from .crc16 import crc16
 
@@ -23,6 +24,7 @@ def new_wire():
     return bytearray(MAX_WIRE)
 
 
+@micropython.native
 def finish_into(body, payload_len, frame_type, seq, wire, wire_start=0):
     """Complete the frame whose payload is body[HEADER_SIZE:HEADER_SIZE + payload_len];
     write its wire form into wire at wire_start and return the end offset."""

@@ -7,21 +7,40 @@ Everything is preallocated; in steady state add() and send_spikes() allocate not
 from array import array
 
 from . import frames, messages, spikes
-from .compat import micropython
+from .compat import micropython, ptr8, ptr16
 from .constants import ACK, HEADER_SIZE, HELLO, MAX_WINDOW_TICKS, RAW, SPIKES, STATUS
+
+
+@micropython.viper
+def place_spike(counts_buf, positions_buf, train: int, window: int, offset: int) -> int:
+    """Append tick `offset` to spike train `train`: counts[train] spikes at positions
+    [train * window:], in time order. A spike in a tick that already has one (or earlier)
+    is not placed: the protocol, like a refractory period, allows one spike per tick.
+    Returns 1 when placed, 0 when merged. The caller keeps 0 <= offset < window."""
+    counts = ptr16(counts_buf)
+    positions = ptr8(positions_buf)
+    n = int(counts[train])
+    base = train * window
+    if n and int(positions[base + n - 1]) >= offset:
+        return 0
+    positions[base + n] = offset
+    counts[train] = n + 1
+    return 1
 
 
 class SpikeWindow:
     """The spikes of one window: neuron i's positions (ascending, one per tick at most) in
-    positions[i * window : i * window + counts[i]]."""
+    positions[i * window : i * window + counts[i]]. counts (an array("H")) and positions (a
+    bytearray) are its own, or views into a larger store (the firmware's window ring)."""
 
-    def __init__(self, n_neurons, window):
+    def __init__(self, n_neurons, window, counts=None, positions=None):
         if not 0 < window <= MAX_WINDOW_TICKS:
             raise ValueError("window must be 1..%d ticks" % MAX_WINDOW_TICKS)
         self.n_neurons = n_neurons
         self.window = window
-        self.counts = array("H", [0] * n_neurons)  # up to window, which may be 256
-        self.positions = bytearray(n_neurons * window)  # offsets < window <= 256
+        # counts go up to window, which may be 256; offsets stay below it
+        self.counts = array("H", [0] * n_neurons) if counts is None else counts
+        self.positions = bytearray(n_neurons * window) if positions is None else positions
         self.merged = 0  # spikes dropped because their neuron had already spiked in that tick
 
     def clear(self):
@@ -29,21 +48,15 @@ class SpikeWindow:
         for i in range(self.n_neurons):
             counts[i] = 0
 
-    @micropython.native
     def add(self, neuron, offset):
-        """Record a spike of `neuron` at tick `offset` of the window, in time order.
-        A second spike of the same neuron in the same tick is dropped (counted in merged):
-        the protocol, like a refractory period, allows one spike per tick."""
-        if offset < 0 or offset >= self.window:
+        """Record a spike of `neuron` at tick `offset` of the window, in time order; False
+        (counted in merged) when the neuron already spiked in that tick (place_spike)."""
+        if not 0 <= neuron < self.n_neurons or not 0 <= offset < self.window:
             raise ValueError("spike outside the window")
-        n = self.counts[neuron]
-        base = neuron * self.window
-        if n and self.positions[base + n - 1] >= offset:
-            self.merged += 1
-            return False
-        self.positions[base + n] = offset
-        self.counts[neuron] = n + 1
-        return True
+        if place_spike(self.counts, self.positions, neuron, self.window, offset):
+            return True
+        self.merged += 1
+        return False
 
     def total(self):
         total = 0
@@ -78,6 +91,7 @@ class FrameSender:
             self.overflows += 1
         return n
 
+    @micropython.native
     def send_spikes(self, t0, window):
         """Send window (a SpikeWindow) as SPIKES frames for the window starting at tick t0:
         one frame, or several covering consecutive neuron ranges when one cannot hold the

@@ -23,7 +23,7 @@ parameter, and nothing depends on earlier frames.
 """
 
 from .bits import BitReader
-from .compat import micropython
+from .compat import micropython, ptr8, ptr16
 from .constants import COUNT_K_BITS, MAX_PAYLOAD, SUBSET_FIELD_BITS
 
 _HEADER_BITS = COUNT_K_BITS + 1 + 2 * SUBSET_FIELD_BITS  # worst case: a subset frame
@@ -52,15 +52,16 @@ def max_neurons_per_frame(window):
     return ((MAX_PAYLOAD - 2) * 8 - _HEADER_BITS) // per_neuron
 
 
-@micropython.native
-def _count_k(counts, first, end, window):
+@micropython.viper
+def _count_k(counts_buf, first: int, end: int, window: int) -> int:
+    counts = ptr16(counts_buf)
     best_k = 0
     best_bits = -1
-    for k in range(1 << COUNT_K_BITS):
+    for k in range(1 << int(COUNT_K_BITS)):
         qmax = window >> k
         bits = 0
         for i in range(first, end):
-            q = counts[i] >> k
+            q = int(counts[i]) >> k
             bits += q + k + (1 if q < qmax else 0)
         if best_bits < 0 or bits < best_bits:
             best_bits = bits
@@ -72,37 +73,50 @@ def _count_k(counts, first, end, window):
 def encode_into(buf, offset, t0, counts, positions, stride, window, n_neurons, first=0, count=-1):
     """Write a SPIKES payload at buf[offset:]; return its end offset.
 
-    counts[i] is neuron i's number of spikes in the window; its positions (ascending, each
-    in 0..window-1) are positions[i * stride : i * stride + counts[i]]. The payload covers
-    neurons first .. first + count - 1 (count -1: up to n_neurons). Raises ValueError for
-    positions that are not strictly ascending inside the window.
-
-    This is the device's hot path, so the bit writing (BitReader's counterpart) is inline,
-    on local variables, and compiled to machine code where MicroPython can: no method calls,
-    no allocation. acc holds nacc (< 8) pending bits between codes and never more than 23,
-    inside the small-int range of 32-bit ports.
+    counts[i] (an array("H")) is neuron i's number of spikes in the window; its positions
+    (a bytearray; ascending, each in 0..window-1) are positions[i * stride : i * stride +
+    counts[i]]. The payload covers neurons first .. first + count - 1 (count -1: up to
+    n_neurons). Raises ValueError for positions that are not strictly ascending inside the
+    window.
     """
     if count < 0:
         count = n_neurons - first
+    whole = 1 if first == 0 and count == n_neurons else 0
+    return _encode(buf, offset, t0, counts, positions, stride, window, first, count, whole)
+
+
+@micropython.viper
+def _encode(
+    buf_obj, offset: int, t0: int, counts_buf, positions_buf, stride: int, window: int,
+    first: int, count: int, whole: int,
+) -> int:  # fmt: skip
+    """encode_into's work. This is the device's hot path, so the bit writing (BitReader's
+    counterpart) is inline, on machine-word locals: no method calls, no allocation. acc
+    holds nacc (< 8) pending bits between codes and never more than 23."""
+    buf = ptr8(buf_obj)
+    counts = ptr16(counts_buf)
+    positions = ptr8(positions_buf)
     end = first + count
+    k_bits = int(COUNT_K_BITS)  # imported names are objects in viper code
+    subset_bits = int(SUBSET_FIELD_BITS)
     buf[offset] = t0 & 0xFF
     buf[offset + 1] = (t0 >> 8) & 0xFF
     pos = offset + 2
-    kc = _count_k(counts, first, end, window)
-    if first == 0 and count == n_neurons:
+    kc = int(_count_k(counts_buf, first, end, window))
+    if whole:
         acc = kc << 1  # kc, subset flag 0
-        nacc = COUNT_K_BITS + 1
+        nacc = k_bits + 1
     else:
-        acc = (((kc << 1) | 1) << SUBSET_FIELD_BITS) | first
-        nacc = COUNT_K_BITS + 1 + SUBSET_FIELD_BITS
+        acc = (((kc << 1) | 1) << subset_bits) | first
+        nacc = k_bits + 1 + subset_bits
         while nacc >= 8:
             nacc -= 8
             buf[pos] = (acc >> nacc) & 0xFF
             pos += 1
-        acc = ((acc & ((1 << nacc) - 1)) << SUBSET_FIELD_BITS) | count
-        nacc += SUBSET_FIELD_BITS
+        acc = ((acc & ((1 << nacc) - 1)) << subset_bits) | count
+        nacc += subset_bits
     for i in range(first, end):
-        n = counts[i]
+        n = int(counts[i])
         base = i * stride
         # Code n items: first the count (k = kc, vmax = window), then each gap.
         value = n
@@ -139,7 +153,7 @@ def encode_into(buf, offset, t0, counts, positions, stride, window, n_neurons, f
             j += 1
             if j >= n:
                 break
-            p = positions[base + j]
+            p = int(positions[base + j])
             vmax = window - prev - 1 - (n - j)  # gmax
             value = p - prev - 1
             if value < 0 or value > vmax:

@@ -13,6 +13,7 @@ import math
 import random
 import sys
 import time
+from array import array
 
 import config
 from drivers.ads1115 import ADS1115 as AdcDriver
@@ -142,22 +143,27 @@ def faults():
     }
 
 
+def _one(encoder, l_q12):
+    """Feed one sensor's length (None: no reading)."""
+    encoder.update(array("i", [l_q12 or 0]), bytearray([l_q12 is not None]))
+
+
 def spindle_rates():
     """Static rates at a few lengths, and Ia's response to stretching velocity."""
     encoder = SpindleEncoder(1, config.SPINDLE, PERIOD_US)
     static = []
     for length in (0.0, 0.25, 0.5, 1.0):
-        encoder.silence(0)
+        _one(encoder, None)
         for _ in range(100):
-            encoder.update(0, int(length * 4096))
+            _one(encoder, int(length * 4096))
         static.append((length, encoder.rate_q4[0] / 16, encoder.rate_q4[1] / 16))
     # A ramp at constant velocity: 0.5 of the length per second.
-    encoder.silence(0)
+    _one(encoder, None)
     ramp = []
     for k in range(150):
-        encoder.update(0, int(4096 * 0.5 * k / 150))
+        _one(encoder, int(4096 * 0.5 * k / 150))
         ramp.append((encoder.rate_q4[0] / 16, encoder.rate_q4[1] / 16))
-    return {"static": static, "ramp_end": ramp[-1], "velocity_q8": encoder.v_q8[0]}
+    return {"static": static, "ramp_end": ramp[-1], "velocity_q8": encoder.velocity_q8(0)}
 
 
 def spindle_poisson(seed, seconds):
@@ -169,8 +175,10 @@ def spindle_poisson(seed, seconds):
     tick_us = 1000
     sub = 0
     tick = 0
+    lengths = array("i", [2048])
+    present = bytearray([1])
     for _ in range(n):
-        encoder.update(0, 2048)
+        encoder.update(lengths, present)
         encoder.emit(tick, sub, tick_us, sink)
         sub += PERIOD_US
         tick += sub // tick_us
@@ -228,17 +236,16 @@ def alloc(samples):
     random.seed(1)
     encoder = SpindleEncoder(5, config.SPINDLE, PERIOD_US)
     sink = NullSink()
-    lengths = [int(2048 + 1800 * math.sin(k / 40)) for k in range(256)]
+    trace = [array("i", [int(2048 + 1800 * math.sin(k / 40))] * 5) for k in range(256)]
+    present = bytearray([1] * 5)
     for k in range(50):  # warm up: first samples set `live`
-        for i in range(5):
-            encoder.update(i, lengths[k & 255])
+        encoder.update(trace[k & 255], present)
         encoder.emit(k, 0, 1000, sink)
     gc.collect()
     gc.disable()
     before = gc.mem_alloc()
     for k in range(samples):
-        for i in range(5):
-            encoder.update(i, lengths[k & 255])
+        encoder.update(trace[k & 255], present)
         encoder.emit(k * 7, 0, 1000, sink)
     allocated = gc.mem_alloc() - before
     gc.enable()

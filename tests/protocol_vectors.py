@@ -7,6 +7,7 @@ port runs it as a script (micropython tests/protocol_vectors.py VECTOR_DIR), pri
 
 import json
 import sys
+from array import array
 from binascii import hexlify, unhexlify
 
 from shared_protocol import cobs, frames, messages, spikes
@@ -108,7 +109,7 @@ def fields_of(frame_type, payload):
 
 
 def spike_arrays(n_neurons, window, spike_list):
-    counts = bytearray(n_neurons)
+    counts = array("H", [0] * n_neurons)  # SpikeWindow's layout
     positions = bytearray(n_neurons * window)
     for neuron, pos in spike_list:
         positions[neuron * window + counts[neuron]] = pos

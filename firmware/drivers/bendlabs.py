@@ -34,12 +34,6 @@ RESET_MARGIN_MS = 10  # sleeps come up short by a tick on some ports; the chip's
 MAX_RATE_HZ = 500
 
 
-@micropython.native
-def _int16(lo, hi):
-    v = lo | (hi << 8)
-    return v - 65536 if v & 0x8000 else v
-
-
 class BendLabsOneAxis:
     def __init__(self, i2c, address=0x12):
         self.i2c = i2c
@@ -114,13 +108,19 @@ class BendLabsOneAxis:
         arrived; OSError from the bus when the sensor does not answer."""
         got = 0
         rx = self._rx
+        i2c = self.i2c
+        address = self.address
         for _ in range(3):
-            self.i2c.readfrom_into(self.address, rx)
-            if rx[0] == PACKET_SAMPLE:
-                self.angle_raw = _int16(rx[1], rx[2])
+            i2c.readfrom_into(address, rx)
+            kind = rx[0]
+            value = rx[1] | (rx[2] << 8)
+            if value & 0x8000:  # int16, little-endian
+                value -= 65536
+            if kind == PACKET_SAMPLE:
+                self.angle_raw = value
                 got |= 1
-            elif rx[0] == PACKET_STRETCH:
-                self.stretch_raw = _int16(rx[1], rx[2])
+            elif kind == PACKET_STRETCH:
+                self.stretch_raw = value
                 got |= 2
             if got == 3:
                 return True

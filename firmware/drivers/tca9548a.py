@@ -1,5 +1,7 @@
 """TI TCA9548A 1-to-8 I2C multiplexer: one control register, one bit per channel."""
 
+import micropython
+
 
 class TCA9548A:
     def __init__(self, i2c, address=0x70):
@@ -7,6 +9,7 @@ class TCA9548A:
         self.address = address
         self._buf = bytearray(1)
 
+    @micropython.native
     def select(self, channel):
         """Connect only `channel` (0..7) to the upstream bus. Written every time rather than
         cached: after a glitch the chip may have reset to all-off without telling us."""

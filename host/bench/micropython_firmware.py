@@ -145,7 +145,29 @@ def digest(n, rate_mhz):
     }
 
 
-MODES = {"time": timed, "digest": digest}
+def steps(n, rate_mhz):
+    """n steps and nothing else (for counting instructions: compare two n)."""
+    device, fake = build(rate_mhz, NullLink())
+    for _ in range(n):
+        step(device)
+    return {"i2c_reads": fake.n, "spikes": device.windows.spikes}
+
+
+def bus(n, rate_mhz):
+    """The fake bus's own calls of n steps, without the firmware (to subtract)."""
+    device, fake = build(rate_mhz, NullLink())
+    per_step = len(device.fingers)
+    buf = bytearray(3)
+    sel = bytearray(1)
+    for _ in range(n):
+        for _ in range(per_step):
+            fake.writeto(0x70, sel)
+            fake.readfrom_into(0x12, buf)
+            fake.readfrom_into(0x12, buf)
+    return {"i2c_reads": fake.n}
+
+
+MODES = {"time": timed, "digest": digest, "steps": steps, "bus": bus}
 
 if __name__ == "__main__":
     print(json.dumps(MODES[sys.argv[1]](int(sys.argv[2]), int(sys.argv[3]))))

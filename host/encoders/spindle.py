@@ -62,10 +62,10 @@ def encode_stretch(times_s, lengths, params=None, seed=0):
         encoder = _spindle.SpindleEncoder(lengths.shape[1], params or DEFAULT_PARAMS, period_us)
         sink = _Sink()
         q12 = np.round(lengths * 4096).astype(int).tolist()
+        present = bytearray([1] * lengths.shape[1])
         start_us = times_s[0] * 1e6
         for k, row in enumerate(q12):
-            for i, value in enumerate(row):
-                encoder.update(i, value)
+            encoder.update(row, present)
             elapsed = int(round(times_s[k] * 1e6 - start_us))
             encoder.emit(elapsed // _TICK_US, elapsed % _TICK_US, _TICK_US, sink)
     finally:
