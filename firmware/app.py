@@ -49,7 +49,9 @@ from spindle import SpindleEncoder
 from windows import WindowRing
 
 RAW_SAMPLES_PER_FRAME = 3  # 20 ms at 150 Hz
-MAX_SAMPLE_RATE_MHZ = 500_000  # the Bend Labs sensor's fastest rate
+MIN_SAMPLE_RATE_MHZ = 1_000
+SENSOR_MAX_RATE_MHZ = 500_000  # the Bend Labs sensor's fastest rate
+BUS_SHARE = 2  # the sensors' bus time may fill at most 1/2 of a sample slot
 
 
 def load_calibration(config, path="calibration.json"):
@@ -81,7 +83,15 @@ class Device:
         self.mux = TCA9548A(self.i2c, config.MUX_ADDRESS)
         self.fingers = build_fingers(config, self.i2c, load_calibration(config))
         n = len(self.fingers)
-        self.schedule = Schedule(config.SAMPLE_RATE_MHZ, config.TICK_US)
+        # The fastest rate this hand can hold: the sensors' own limit, and the bus busy for
+        # at most 1/BUS_SHARE of the slot (the rest is the encoder's, the link's and the
+        # commands'). A faster configured rate is held at this one (HELLO says which).
+        self.bus_us = sum(f.bus_us(self.mux, config.I2C_FREQ_HZ) for f in self.fingers)
+        self.max_rate_mhz = min(
+            SENSOR_MAX_RATE_MHZ, 1_000_000_000 // (BUS_SHARE * max(self.bus_us, 1))
+        )
+        rate_mhz = min(max(config.SAMPLE_RATE_MHZ, MIN_SAMPLE_RATE_MHZ), self.max_rate_mhz)
+        self.schedule = Schedule(rate_mhz, config.TICK_US)
         self.encoder = SpindleEncoder(n, config.SPINDLE, self.schedule.next_period_us())
         self.lengths = array("i", [0] * n)  # each sample's normalised lengths, Q12
         self.present = bytearray(n)  # 1 where the sensor answered
@@ -187,13 +197,16 @@ class Device:
             self.raw_on = bool(args[0])
             self.raw_count = 0
         elif command == CMD_SAMPLE_RATE:
-            if not 1000 <= args[0] <= MAX_SAMPLE_RATE_MHZ:
+            if not MIN_SAMPLE_RATE_MHZ <= args[0] <= self.max_rate_mhz:
                 return ACK_BAD_ARGUMENT
             self._set_rate(args[0])
         elif command == CMD_ENCODER_PARAM:
-            if args[0] >= len(ENCODER_PARAM_NAMES) or not args[1] == args[1]:  # NaN
+            if args[0] >= len(ENCODER_PARAM_NAMES):
                 return ACK_BAD_ARGUMENT
-            self.encoder.set_params({ENCODER_PARAM_NAMES[args[0]]: args[1]})
+            try:
+                self.encoder.set_params({ENCODER_PARAM_NAMES[args[0]]: args[1]})
+            except ValueError:  # outside ENCODER_PARAM_RANGES, or NaN
+                return ACK_BAD_ARGUMENT
         elif command == CMD_HELLO:
             self.sender.send_hello(self.hello())
         elif command == CMD_STATUS:

@@ -26,7 +26,8 @@ from shared_protocol.constants import (
 
 class CordInput:
     """A resistive stretch cord on one ADS1115 input, with the Bend Labs driver's interface:
-    begin/setup/read fill stretch_raw (ADC counts).
+    begin/setup/read fill stretch_raw (ADC counts); read_bits and wait_us give a read's bus
+    clocks and the time it waits beyond them.
 
     An ADC of its own (shared=False): each read collects the conversion the previous read
     started and starts the next, so no read waits for the ADC. An ADC shared by several
@@ -45,6 +46,13 @@ class CordInput:
     def setup(self, rate_hz):
         if not self.shared:
             self.adc.start(self.channel)
+
+    def read_bits(self):
+        return self.adc.sample_bits()
+
+    def wait_us(self):
+        """Time a read waits for the ADC, beyond the bus: the conversion, when shared."""
+        return self.adc.conversion_us if self.shared else 0
 
     def read(self):
         adc = self.adc
@@ -73,6 +81,13 @@ class Finger:
         self.backoff_ms = self.retry_first
         self.retry_at_ms = 0
         self.l_q12 = 0  # normalised length of the last good reading, Q12
+
+    def bus_us(self, mux, i2c_hz):
+        """Time one sample of this sensor holds the bus (and waits), in microseconds."""
+        bits = self.driver.read_bits()
+        if self.channel != NO_CHANNEL:
+            bits += mux.select_bits()
+        return bits * 1_000_000 // i2c_hz + self.driver.wait_us()
 
     def raw_columns(self):
         """(quantity, scale) of this sensor's RAW columns."""

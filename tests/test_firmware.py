@@ -8,7 +8,7 @@ import math
 import pytest
 from conftest import ROOT, TESTS
 
-from neurohand.bench.firmware import device_script
+from neurohand.bench.firmware import device_script, run_on_board
 from neurohand.encoders.spindle import DEFAULT_PARAMS
 
 FIRMWARE = ROOT / "firmware"
@@ -132,10 +132,11 @@ def test_encoder_hot_path_allocates_nothing(firmware_check):
 
 # SHA-256 of every byte the firmware writes in N sample steps on the benchmark's fake bus
 # (seed 1), recorded from the firmware before its hot path was rewritten for speed
-# (commit f9654d3): the same digest is the same frames, spikes and spike times.
+# (commit f9654d3): the same digest is the same frames, spikes and spike times. 416.666 Hz
+# is the highest rate the five-sensor hand accepts (app.Device.max_rate_mhz).
 WIRE_DIGESTS = {
     (150_000, 3000): "947d95778a260baf470587526d768fb61da540b4e7548631986f721d475b734b",
-    (500_000, 3000): "6c662c0fc9e17a216af4545c733aafa3952ddbf8200a357e7ea04d0e96e0140c",
+    (416_666, 3000): "8d52e5477dba76451a68ad77e15ef0f73d95c3e80fe62093e98e564df908e35a",
     (37_000, 1000): "f8ef73f789c689744d3e9b26ec8641b5fcb7c49ec733ea8050fbaf67b517e679",
     (1_000, 60): "4b631446519b570d22945361711f2fb87be99f8c8232ee77a90a47f21c021d95",
 }
@@ -146,3 +147,30 @@ def test_the_same_seed_gives_the_same_bytes_on_the_wire(rate_mhz, samples):
     out = device_script("digest", samples, rate_mhz)
     assert out["spikes"] > 0
     assert out["sha256"] == WIRE_DIGESTS[rate_mhz, samples]
+
+
+def _on_board(name, *args):
+    return run_on_board(TESTS / "device_checks.py", name, *args)
+
+
+def test_rates_and_parameters_outside_what_the_firmware_holds_are_refused():
+    out = _on_board("commands")
+    # Five Bend Labs sensors: 5 x (mux select + two 3-byte reads) = 480 clocks at 400 kHz,
+    # 1.2 ms a sample; the bus may fill half a slot, so 416.666 Hz is the fastest rate.
+    assert out["bus_us"] == 1200
+    assert out["max_rate_mhz"] == 416_666
+    ok, bad = out["ok"], out["bad"]
+    assert out["rate_acks"] == [bad, ok, ok, ok, bad, bad]  # 0.999 Hz .. 500 Hz
+    assert out["rate_after"] == 416_666  # the last rate accepted stands
+    acks = [ack for _, _, ack in out["params"]]
+    assert acks == [ok, ok, bad, bad, bad] * len(acks[::5])  # low, high ok; beyond and NaN not
+    assert out["unknown_param_ack"] == bad
+
+
+@pytest.mark.parametrize("rate_mhz", [1_000, 150_000, 416_666])
+@pytest.mark.parametrize("corner", ["high", "low"])
+def test_the_sample_step_allocates_nothing_at_the_extremes(rate_mhz, corner):
+    out = _on_board("extremes", rate_mhz, 1500 if rate_mhz > 1000 else 200, corner)
+    assert out["heap_bytes"] == 0
+    if corner == "high":
+        assert out["spikes"] > 0

@@ -8,6 +8,8 @@ finish before another channel's starts.
 
 import time
 
+from drivers import bus_bits
+
 REG_CONVERSION = 0
 REG_CONFIG = 1
 _FULL_SCALES = (6.144, 4.096, 2.048, 1.024, 0.512, 0.256)
@@ -63,6 +65,10 @@ class ADS1115:
                 return True
             time.sleep_us(self.conversion_us >> 3)
         return False
+
+    def sample_bits(self):
+        """Bus clocks of one conversion's start, ready poll and read."""
+        return bus_bits(2, register=True) + 2 * bus_bits(2, register=True, read=True)
 
     def volts_per_count(self):
         return self.full_scale_v / 32768

@@ -11,6 +11,8 @@ import time
 
 import micropython
 
+from drivers import bus_bits
+
 CMD_RUN = 0
 CMD_SPS = 1
 CMD_RESET = 2
@@ -101,6 +103,14 @@ class BendLabsOneAxis:
         if self.device_id() != ONE_AXIS:
             raise ValueError("not a Bend Labs one-axis sensor at 0x%02x" % self.address)
         self.setup(rate_hz)
+
+    def wait_us(self):
+        """Polled mode: a read returns at once, with no wait beyond the bus."""
+        return 0
+
+    def read_bits(self):
+        """Bus clocks of one read(): two 3-byte packets."""
+        return 2 * bus_bits(3)
 
     @micropython.native
     def read(self):

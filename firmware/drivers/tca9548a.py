@@ -2,12 +2,18 @@
 
 import micropython
 
+from drivers import bus_bits
+
 
 class TCA9548A:
     def __init__(self, i2c, address=0x70):
         self.i2c = i2c
         self.address = address
         self._buf = bytearray(1)
+
+    def select_bits(self):
+        """Bus clocks of one select()."""
+        return bus_bits(1)
 
     @micropython.native
     def select(self, channel):

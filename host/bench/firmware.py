@@ -72,20 +72,26 @@ def _unix_pystones():
     return None
 
 
-def device_script(mode, samples, rate_mhz):
-    """Run micropython_firmware.py's `mode` (time or digest) on the simulated board in the
-    unix port; returns its JSON result."""
+def run_on_board(script, *args):
+    """Run a MicroPython script on the simulated board in the unix port (the firmware, the
+    board's machine module and this benchmark's script importable); returns the JSON of the
+    last line it prints."""
     with tempfile.TemporaryDirectory(prefix="neurohand-bench-") as tmp:
         work = Path(tmp)
         world = write_world(work, "/dev/null", FaultPlan(), 60, 1, 0, time.monotonic_ns() // 1000)
         proc = micropython_port.run_script(
-            _SCRIPT, mode, samples, rate_mhz,
-            extra_path=[TARGET, FIRMWARE, work],
+            script, *args,
+            extra_path=[TARGET, FIRMWARE, work, _SCRIPT.parent],
             env={"HIL_WORLD": str(world), "HIL_BOOT": "0"}, cwd=work,
         )  # fmt: skip
     if proc.returncode != 0:
         raise RuntimeError("firmware benchmark failed: " + (proc.stderr or proc.stdout)[-800:])
     return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def device_script(mode, samples, rate_mhz):
+    """micropython_firmware.py's `mode` (time, digest, steps or bus) on the simulated board."""
+    return run_on_board(_SCRIPT, mode, samples, rate_mhz)
 
 
 def run(args):

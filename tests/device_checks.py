@@ -1,0 +1,90 @@
+"""Checks of the whole firmware Device on the simulated board, in the MicroPython unix port
+(run by neurohand.bench.firmware.run_on_board; the assertions are in test_firmware.py).
+
+    micropython device_checks.py NAME [ARGS]
+"""
+
+import gc
+import json
+import sys
+
+import micropython_firmware as bench
+
+from shared_protocol.constants import (
+    ACK_BAD_ARGUMENT,
+    ACK_OK,
+    CMD_ENCODER_PARAM,
+    CMD_SAMPLE_RATE,
+    ENCODER_PARAM_NAMES,
+    ENCODER_PARAM_RANGES,
+)
+
+
+def commands():
+    """The ACKs of sample-rate and encoder-parameter commands at and beyond their limits."""
+    device, _ = bench.build(150_000, bench.NullLink())
+    top = device.max_rate_mhz
+    rates = [999, 1_000, 150_000, top, top + 1, 500_000]
+    rate_acks = [device._obey(0, CMD_SAMPLE_RATE, (r,)) for r in rates]
+    params = []
+    for i, (low, high) in enumerate(ENCODER_PARAM_RANGES):
+        for value in (low, high, low - 1, high + 1, float("nan")):
+            params.append((i, str(value), device._obey(0, CMD_ENCODER_PARAM, (i, value))))
+        device._obey(0, CMD_ENCODER_PARAM, (i, (low + high) / 2))
+    return {
+        "max_rate_mhz": top,
+        "bus_us": device.bus_us,
+        "rates": rates,
+        "rate_acks": rate_acks,
+        "rate_after": device.schedule.rate_mhz,
+        "params": params,
+        "ok": ACK_OK,
+        "bad": ACK_BAD_ARGUMENT,
+        "unknown_param_ack": device._obey(0, CMD_ENCODER_PARAM, (len(ENCODER_PARAM_NAMES), 1.0)),
+    }
+
+
+class WildBus(bench.FakeI2C):
+    """Stretch readings that jump between the int16 extremes: the largest lengths and
+    velocities the encoder can be given."""
+
+    def readfrom_into(self, addr, buf, stop=True):
+        self.n += 1
+        value = 32767 if (self.n >> 1) & 1 else -32768
+        buf[0] = 0 if self.n & 1 else 3
+        buf[1] = value & 0xFF
+        buf[2] = (value >> 8) & 0xFF
+
+
+def extremes(rate_mhz, samples, corner):
+    """Heap bytes allocated over `samples` steps at `rate_mhz`, with every encoder parameter
+    at the end of its range that `corner` names (high or low) and the wild bus."""
+    device, _ = bench.build(rate_mhz, bench.NullLink())
+    wild = WildBus()
+    device.i2c = device.mux.i2c = wild
+    for f in device.fingers:
+        f.driver.i2c = wild
+    for i, (low, high) in enumerate(ENCODER_PARAM_RANGES):
+        value = high if corner == "high" else low
+        if ENCODER_PARAM_NAMES[i] == "rate_max_hz":
+            value = high  # spikes to carry
+        assert device._obey(0, CMD_ENCODER_PARAM, (i, value)) == ACK_OK
+    for _ in range(200):
+        bench.step(device)
+    gc.collect()
+    gc.disable()
+    before = gc.mem_alloc()
+    for _ in range(samples):
+        bench.step(device)
+    allocated = gc.mem_alloc() - before
+    gc.enable()
+    return {"heap_bytes": allocated, "samples": samples, "spikes": device.windows.spikes}
+
+
+CHECKS = {
+    "commands": commands,
+    "extremes": lambda rate, samples, corner: extremes(int(rate), int(samples), corner),
+}
+
+if __name__ == "__main__":
+    print(json.dumps(CHECKS[sys.argv[1]](*sys.argv[2:])))
