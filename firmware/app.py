@@ -323,7 +323,7 @@ class Device:
                 self.slot()
             n = self.link.read_into(self._rx)
             if n:
-                self.reader.feed(self._rx[:n])
+                self.reader.feed(self._rx, n)
                 self.status.rx_errors = self.reader.crc_errors + self.reader.cobs_errors
             now_ms = time.ticks_ms()
             if time.ticks_diff(now_ms, status_at) >= self.config.STATUS_INTERVAL_MS:

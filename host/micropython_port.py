@@ -23,16 +23,16 @@ def import_path():
     return str(Path(shared_protocol.__file__).resolve().parent.parent)
 
 
-def run_script(script, *args, extra_path=(), env=None, cwd=None, timeout=600):
-    """Run a script in the unix port with shared_protocol importable (extra_path first).
-    Returns the CompletedProcess; FileNotFoundError with an install hint when the port is
-    missing."""
+def run_script(script, *args, extra_path=(), env=None, cwd=None, timeout=600, wrapper=()):
+    """Run a script in the unix port with shared_protocol importable (extra_path first),
+    under wrapper (a command prefix, such as a profiler) if given. Returns the
+    CompletedProcess; FileNotFoundError with an install hint when the port is missing."""
     exe = find_micropython()
     if exe is None:
         raise FileNotFoundError("micropython not found; " + INSTALL_HINT)
     path = os.pathsep.join([*map(str, extra_path), import_path()])
     full_env = dict(os.environ, MICROPYPATH=path, **(env or {}))
     return subprocess.run(
-        [exe, str(script), *map(str, args)],
+        [*wrapper, exe, str(script), *map(str, args)],
         capture_output=True, text=True, env=full_env, cwd=cwd, timeout=timeout,
     )  # fmt: skip

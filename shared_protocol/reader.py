@@ -50,12 +50,14 @@ class FrameReader:
             "pending_bytes": self._n,
         }
 
-    def feed(self, data):
-        """Consume bytes (bytes or bytearray)."""
+    def feed(self, data, n=-1):
+        """Consume the first n bytes of data (bytes or bytearray; n -1: all of them), so that
+        a reader's fixed buffer needs no slicing."""
         i = 0
-        n = len(data)
+        if n < 0:
+            n = len(data)
         while i < n:
-            j = data.find(_DELIMITER, i)
+            j = data.find(_DELIMITER, i, n)
             end = n if j < 0 else j
             if end > i:
                 self._append(data, i, end)

@@ -120,14 +120,33 @@ def test_bench_encoders_json(capsys):
 
 
 def test_bench_firmware_json(capsys):
-    assert main(["bench", "firmware", "--json", "--samples", "2000"]) == 0
+    assert main(["bench", "firmware", "--json", "--samples", "2000", "--no-count"]) == 0
     result = json.loads(capsys.readouterr().out)
-    assert result["us_per_sample_unix_port"] > result["fake_bus_us_per_sample"] > 0
-    assert result["heap_growth_bytes"] == 0  # the hot path allocates nothing
-    low, high = result["esp32_estimate_us_per_sample"]
-    assert 0 < low <= high
-    assert "pystones" in result["esp32_estimate_method"]
-    assert result["esp32_factor"][0] <= result["esp32_factor"][1]
+    assert set(result["rates"]) == {"150 Hz", "416.666 Hz"}  # and the fastest accepted
+    for rate in result["rates"].values():
+        assert rate["us_per_sample_unix_port"] > rate["fake_bus_us_per_sample"] > 0
+        assert rate["heap_growth_bytes"] == 0  # the hot path allocates nothing
+        assert rate["i2c_wire_us_per_sample"] == 1200  # 5 x 96 bus clocks at 400 kHz
+        low, high = rate["esp32_estimate_pystone_us"]
+        assert rate["i2c_wire_us_per_sample"] < low <= high
+    assert "pystone" in result["esp32_estimate_method"]
+
+
+def test_instruction_counts_are_per_iteration(tmp_path):
+    from neurohand import micropython_port
+    from neurohand.bench import instructions
+
+    if not instructions.available():
+        pytest.skip(instructions.VALGRIND_HINT)
+
+    def run(n, wrapper=()):
+        script = tmp_path / ("loop%d.py" % n)
+        script.write_text("x = 0\nfor i in range(%d):\n    x += i * 3\n" % n)
+        micropython_port.run_script(script, wrapper=wrapper)
+
+    total, emitted = instructions.per_iteration(run, lambda n: (n,), 1000, 21000)
+    assert 20 < total < 2000  # one bytecode loop iteration: tens to hundreds of instructions
+    assert emitted < 1  # bytecode only: nothing emitted at run time
 
 
 def test_flash_dry_run_builds_the_bundle(tmp_path, capsys):

@@ -129,6 +129,8 @@ def timed(n, rate_mhz):
         "frames": device.sender.frames_sent,
         "bytes": sink.bytes,
         "i2c_reads_per_sample": per_step,
+        "bus_us": device.bus_us,
+        "max_rate_mhz": device.max_rate_mhz,
     }
 
 
