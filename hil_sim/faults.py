@@ -27,6 +27,7 @@ class FaultPlan:
     nack: list = field(default_factory=list)  # [sensor, start_s, end_s]
     stuck: list = field(default_factory=list)
     unplug: list = field(default_factory=list)  # [name, t_s]
+    slow_bus: list = field(default_factory=list)  # [extra_us per transfer, start_s, end_s]
 
     def describe(self):
         return {
@@ -37,6 +38,7 @@ class FaultPlan:
             "nack_sensor": self.nack,
             "stuck_bus": self.stuck,
             "unplug": self.unplug,
+            "slow_bus": self.slow_bus,
         }
 
 
@@ -79,6 +81,18 @@ def parse_faults(spec, duration, n_sensors=5):
                 raise ValueError("unplug=%s: expected NAME@T, NAME one of %s"
                                  % (value, ", ".join(UNPLUGGABLE)))  # fmt: skip
             plan.unplug.append([name, _time(key, at, duration)])
+        elif key == "slow_bus":
+            extra, _, window = value.partition("@")
+            try:
+                extra_us = int(extra)
+            except ValueError:
+                raise ValueError("slow_bus=%s: expected US[@START-END]" % value) from None
+            if not 0 < extra_us <= 100_000:
+                raise ValueError("slow_bus=%s: 1..100000 us per transfer" % value)
+            start, _, end = window.partition("-")
+            t0 = _time(key, start, duration) if start else duration / 3
+            t1 = _time(key, end, duration) if end else (duration + 1 if start else 2 * duration / 3)
+            plan.slow_bus.append([extra_us, t0, t1])
         elif key == "nack_sensor":
             sensor, _, window = value.partition("@")
             if not sensor.isdigit() or int(sensor) >= n_sensors:
@@ -93,7 +107,7 @@ def parse_faults(spec, duration, n_sensors=5):
         else:
             raise ValueError(
                 "unknown fault %r (known: ber, drop, host_ber, reset_at, nack_sensor, stuck_bus, "
-                "unplug)" % key
+                "unplug, slow_bus)" % key
             )
     plan.reset_at.sort()
     plan.stuck.sort()

@@ -50,7 +50,7 @@ def write_world(work, uart_path, plan, duration, seed, drift_ppm, t0_us, trace=N
             {"channel": i, "address": 0x12, "noise_counts": 1, "seed": seed * 10 + i + 1}
             for i in range(N_SENSORS)
         ],
-        "faults": {"nack": plan.nack, "stuck": plan.stuck},
+        "faults": {"nack": plan.nack, "stuck": plan.stuck, "slow_bus": plan.slow_bus},
         "uart": uart_path,
         "scl_pin": 22,
         "drift_ppm": drift_ppm,
@@ -259,6 +259,7 @@ def _score(work, device, line, receiver, batches, plan, interpreter, duration, d
     resets_seen = counters["resets"]
     sessions_with_spikes = len({b.session for b in batches if len(b.neuron)})
     nacked = {FINGERS[s] for s, _, _ in plan.nack}
+    status = receiver.stats.last_status  # the last session's own counts
     return {
         "interpreter": interpreter,
         "duration_s": duration,
@@ -284,6 +285,8 @@ def _score(work, device, line, receiver, batches, plan, interpreter, duration, d
         "sensor_faults_expected": sorted(nacked),
         "spikes_per_sensor_while_nacking": during_nack,
         "spikes_per_sensor_last_second": per_sensor(duration - 1.0, duration),
+        "samples_reported": None if status is None else status.samples,
+        "missed_samples_reported": None if status is None else status.missed_samples,
         "max_latency_ms": round(max(latencies) * 1e3, 2) if latencies else None,
         "median_latency_ms": round(float(np.median(latencies)) * 1e3, 2) if latencies else None,
         "clock_error_us_max": round(max(clock_errors) * 1e6, 1) if clock_errors else None,

@@ -113,3 +113,40 @@ def test_a_stuck_bus_is_clocked_free():
     assert r["spikes_received"] == r["spikes_emitted"] > 0
     assert r["spikes_misattributed"] == 0
     assert all(n > 50 for n in r["spikes_per_sensor_last_second"].values())
+
+
+def test_an_overloaded_device_reports_the_samples_it_missed():
+    """Every bus transfer 2 ms slower for 3 s: a sample step takes 30 ms, five slots, so the
+    device falls behind, skips the slots it is late for (carrying the spike trains through
+    them) and counts them; every spike it sends still arrives at its own time."""
+    r = run_hil(duration=8, faults="slow_bus=2000@2-5", seed=13)
+    assert r["firmware_crashes"] == []
+    assert r["spikes_lost"] == 0 and r["spikes_misattributed"] == 0
+    missed, taken = r["missed_samples_reported"], r["samples_reported"]
+    assert 0.6 * 3 * 150 < missed < 3 * 150  # most of the slow seconds' slots
+    assert missed + taken == pytest.approx(8 * 150, rel=0.03)  # every slot accounted for
+
+
+def test_clean_runs_miss_almost_no_samples(clean_run):
+    # The device process shares this machine's cores: a stall of a whole 6.7 ms slot is rare
+    # but possible, and the device would count it; none beyond that.
+    assert clean_run["missed_samples_reported"] <= 0.01 * clean_run["samples_reported"]
+
+
+def test_status_lines_say_how_many_samples_the_device_missed(capsys):
+    import io
+
+    from neurohand.cli.receive import _print_text
+    from neurohand.cli.run import Printer
+
+    esp32 = {"rate_hz": 50, "crc_errors": 0, "frames_lost": 0, "resets": 0, "faulted": [],
+             "lost": False, "missed_samples": 821}  # fmt: skip
+    out = io.StringIO()
+    Printer(out=out)("status", {"t": 12.0, "esp32": esp32})
+    assert "missed 821 samples" in out.getvalue()
+    line = {"t_s": 1.0, "rate_hz_per_neuron": {}, "frames_ok": 5, "frames_lost": 0,
+            "crc_errors": 0, "resyncs": 0, "resets": 0, "disconnects": 0, "sensors": {},
+            "device": {"samples": 10, "missed_samples": 3, "spikes": 1, "queue_overflows": 0},
+            "clock_offset_s": None, "clock_drift_ppm": 0.0}  # fmt: skip
+    _print_text(line)
+    assert "device missed 3 samples" in capsys.readouterr().out

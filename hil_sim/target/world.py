@@ -73,6 +73,7 @@ class World:
             self.devices.append(device)
         self.nack = spec.get("faults", {}).get("nack", [])  # [sensor, t_start, t_end]
         self.stuck = list(spec.get("faults", {}).get("stuck", []))  # times the bus sticks
+        self.slow = spec.get("faults", {}).get("slow_bus", [])  # [extra_us, t_start, t_end]
         self.uart_path = spec["uart"]
         self.scl_pin = spec.get("scl_pin", 22)
         self.unique_id = bytes.fromhex(spec.get("unique_id", "246f28000001"))
@@ -93,6 +94,11 @@ class World:
         while self.stuck and t >= self.stuck[0]:
             self.stuck.pop(0)
             self.bus.stick()
+        for extra_us, start, end in self.slow:
+            if start <= t < end:  # a slow bus: this transfer holds the CPU extra_us longer
+                until = _true_us() + extra_us
+                while _true_us() < until:
+                    pass
 
 
 _world = None

@@ -84,10 +84,12 @@ def _print_text(line):
     rates = " ".join("%s %.1f/s" % kv for kv in line["rate_hz_per_neuron"].items()) or "-"
     faulted = [n for n, (state, _) in line["sensors"].items() if state]
     offset = line["clock_offset_s"]
+    device = line["device"]
+    missed = "" if device is None else " | device missed %d samples" % device["missed_samples"]
     print(
-        "%6.1fs  %s | frames %d lost %d crc %d | resets %d unplugged %d | faulted: %s | clock %s"
+        "%6.1fs  %s | frames %d lost %d crc %d | resets %d unplugged %d | faulted: %s%s | clock %s"
         % (line["t_s"], rates, line["frames_ok"], line["frames_lost"], line["crc_errors"],
-           line["resets"], line["disconnects"], ",".join(faulted) or "none",
+           line["resets"], line["disconnects"], ",".join(faulted) or "none", missed,
            "-" if offset is None else "%+.6f s %+.1f ppm" % (offset, line["clock_drift_ppm"]))
     )  # fmt: skip
     sys.stdout.flush()

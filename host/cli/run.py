@@ -167,10 +167,13 @@ class Printer:
                     s = i[name]
                     extra = ""
                     if name == "esp32":
-                        extra = " crc %d lost %d resets %d%s" % (
+                        extra = " crc %d lost %d resets %d%s%s" % (
                             s.get("crc_errors", 0),
                             s.get("frames_lost", 0),
                             s["resets"],
+                            " missed %d samples" % s["missed_samples"]
+                            if s.get("missed_samples")
+                            else "",
                             " faulted " + ",".join(s["faulted"]) if s["faulted"] else "",
                         )
                     parts.append("%s %.0f/s%s%s" % (name, s["rate_hz"], extra,

@@ -327,6 +327,8 @@ class LiveRunner:
                              aligned=source.alignment.ready)  # fmt: skip
                 counters = source.counters()
                 entry.update({k: counters.get(k, 0) for k in ESP32_COUNTERS})
+                reported = stats.last_status  # the device's own count of the slots it missed
+                entry["missed_samples"] = 0 if reported is None else reported.missed_samples
             else:
                 entry.update(source.counters())
             out[name] = entry
