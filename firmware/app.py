@@ -52,6 +52,7 @@ RAW_SAMPLES_PER_FRAME = 3  # 20 ms at 150 Hz
 MIN_SAMPLE_RATE_MHZ = 1_000
 SENSOR_MAX_RATE_MHZ = 500_000  # the Bend Labs sensor's fastest rate
 BUS_SHARE = 2  # the sensors' bus time may fill at most 1/2 of a sample slot
+STEP_SHARE_PERCENT = 75  # and a measured sample step at most 3/4 of it
 
 
 def load_calibration(config, path="calibration.json"):
@@ -111,6 +112,11 @@ class Device:
         self.raw_t0 = 0
         self.wdt = machine.WDT(timeout=config.WATCHDOG_MS)
         self.bus_failures = 0
+        # The longest sample step (reads, encoder, frames) in this STATUS interval and in
+        # the one before: what this board really spends, whatever an estimate says.
+        self.step_peak_us = 0
+        self._step_last_us = 0
+        self.step_recent_us = 0
 
     def _window_depth(self):
         window_us = self.config.WINDOW_TICKS * self.config.TICK_US
@@ -197,7 +203,7 @@ class Device:
             self.raw_on = bool(args[0])
             self.raw_count = 0
         elif command == CMD_SAMPLE_RATE:
-            if not MIN_SAMPLE_RATE_MHZ <= args[0] <= self.max_rate_mhz:
+            if not self.can_hold(args[0]):
                 return ACK_BAD_ARGUMENT
             self._set_rate(args[0])
         elif command == CMD_ENCODER_PARAM:
@@ -218,6 +224,14 @@ class Device:
             time.sleep_ms(20)  # let the ACK leave
             machine.reset()
         return ACK_OK
+
+    def can_hold(self, rate_mhz):
+        """True for a rate inside the sensors' and the bus's limit (max_rate_mhz) whose slot
+        the sample steps measured lately fill to at most STEP_SHARE_PERCENT."""
+        if not MIN_SAMPLE_RATE_MHZ <= rate_mhz <= self.max_rate_mhz:
+            return False
+        slot_us = 1_000_000_000 // rate_mhz
+        return self.step_recent_us * 100 <= STEP_SHARE_PERCENT * slot_us
 
     def _set_rate(self, rate_mhz):
         self.schedule.set_rate(rate_mhz)
@@ -291,6 +305,20 @@ class Device:
         schedule.advance()
 
     @micropython.native
+    def timed_slot(self):
+        """slot(), keeping the longest one of this STATUS interval in step_peak_us."""
+        start_us = time.ticks_us()
+        self.slot()
+        step_us = time.ticks_diff(time.ticks_us(), start_us)
+        if step_us > self.step_peak_us:
+            self.step_peak_us = step_us
+
+    def roll_step_peak(self):
+        """At each STATUS: step_recent_us, the longest step of this interval and the last."""
+        self.step_recent_us = max(self.step_peak_us, self._step_last_us)
+        self._step_last_us = self.step_peak_us
+        self.step_peak_us = 0
+
     def _spikes(self, period):
         if not self.streaming:
             return
@@ -320,7 +348,7 @@ class Device:
         while True:
             self.wdt.feed()
             if self.schedule.late_us(time.ticks_us()) >= 0:
-                self.slot()
+                self.timed_slot()
             n = self.link.read_into(self._rx)
             if n:
                 self.reader.feed(self._rx, n)
@@ -329,6 +357,7 @@ class Device:
             if time.ticks_diff(now_ms, status_at) >= self.config.STATUS_INTERVAL_MS:
                 status_at = now_ms
                 self.send_status()
+                self.roll_step_peak()
             if time.ticks_diff(now_ms, hello_at) >= self.config.HELLO_INTERVAL_MS:
                 hello_at = now_ms
                 self.sender.send_hello(self.hello())

@@ -7,6 +7,7 @@
 import gc
 import json
 import sys
+import time
 
 import micropython_firmware as bench
 
@@ -81,7 +82,50 @@ def extremes(rate_mhz, samples, corner):
     return {"heap_bytes": allocated, "samples": samples, "spikes": device.windows.spikes}
 
 
+class SlowBus(bench.FakeI2C):
+    """Every transfer takes extra_us: a board whose bus or driver is slower than this one."""
+
+    def __init__(self, extra_us):
+        super().__init__()
+        self.extra_us = extra_us
+
+    def _wait(self):
+        until = time.ticks_add(time.ticks_us(), self.extra_us)
+        while time.ticks_diff(until, time.ticks_us()) > 0:
+            pass
+
+    def writeto(self, addr, buf, stop=True):
+        self._wait()
+        return len(buf)
+
+    def readfrom_into(self, addr, buf, stop=True):
+        self._wait()
+        super().readfrom_into(addr, buf, stop)
+
+
+def measured_limit(extra_us):
+    """The rate commands a device accepts after measuring its own (slowed) sample steps."""
+    device, _ = bench.build(150_000, bench.NullLink())
+    slow = SlowBus(extra_us)
+    device.i2c = device.mux.i2c = slow
+    for f in device.fingers:
+        f.driver.i2c = slow
+    for _ in range(20):
+        device.schedule.due_us = time.ticks_us()  # due now: each slot is one sample step
+        device.timed_slot()
+    device.roll_step_peak()
+    rates = [50_000, 100_000, 150_000, 200_000, 300_000]
+    return {
+        "step_recent_us": device.step_recent_us,
+        "rates": rates,
+        "acks": [device._obey(0, CMD_SAMPLE_RATE, (r,)) for r in rates],
+        "ok": ACK_OK,
+        "bad": ACK_BAD_ARGUMENT,
+    }
+
+
 CHECKS = {
+    "measured_limit": lambda extra_us: measured_limit(int(extra_us)),
     "commands": commands,
     "extremes": lambda rate, samples, corner: extremes(int(rate), int(samples), corner),
 }

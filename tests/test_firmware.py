@@ -174,3 +174,14 @@ def test_the_sample_step_allocates_nothing_at_the_extremes(rate_mhz, corner):
     assert out["heap_bytes"] == 0
     if corner == "high":
         assert out["spikes"] > 0
+
+
+def test_a_rate_the_measured_steps_would_overfill_is_refused():
+    # 15 transfers 300 us slower: a 4.6 ms step, which may fill 3/4 of a slot: 150 Hz holds
+    # (5.0 ms), 200 Hz does not (3.75 ms).
+    out = _on_board("measured_limit", 300)
+    assert 4500 <= out["step_recent_us"] < 5000
+    ok, bad = out["ok"], out["bad"]
+    assert out["acks"] == [ok, ok, ok, bad, bad]
+    fast = _on_board("measured_limit", 0)  # this machine's unix port: every rate holds
+    assert fast["acks"] == [ok] * 5

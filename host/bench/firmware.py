@@ -181,6 +181,12 @@ def _estimates(result, pystones, pystone_instructions, counted):
             round(e / out["sample_period_us"], 3) for e in (min(estimates), max(estimates))
         ]
         out["within_budget"] = max(estimates) <= BUDGET * PERIOD_150_US
+        # The firmware refuses a rate whose slot its measured steps fill past this share.
+        share = result["step_share_percent"] / 100
+        out["esp32_fastest_rate_hz"] = [
+            round(min(result["max_rate_mhz"] / 1000, share * 1e6 / e), 1)
+            for e in (max(estimates), min(estimates))
+        ]
     return out
 
 

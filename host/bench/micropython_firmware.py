@@ -131,6 +131,7 @@ def timed(n, rate_mhz):
         "i2c_reads_per_sample": per_step,
         "bus_us": device.bus_us,
         "max_rate_mhz": device.max_rate_mhz,
+        "step_share_percent": app.STEP_SHARE_PERCENT,
     }
 
 
