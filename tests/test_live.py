@@ -586,3 +586,40 @@ def test_a_lost_sensor_stops_driving_its_receptors():
 
     assert spikes_after(release=False) > 100  # the held samples go on driving the neurons
     assert spikes_after(release=True) == 0
+
+
+def test_recording_never_overwrites_a_trial(tmp_path):
+    """Three trials, the second removed from the manifest and deleted by hand, one more
+    recorded: it gets a new name, the listed trial-00003 is untouched, and the dataset
+    checks."""
+    import json
+
+    from neurohand.cli import main
+    from neurohand.dataset import open_dataset
+    from neurohand.live.recorder import Recorder
+
+    out = tmp_path / "rec"
+
+    def record(n, start=0.0):
+        rec = Recorder(out, "mug:top", 350.0)
+        for k in range(n):
+            t0 = start + 2 * k
+            t = np.arange(t0, t0 + 2, 1 / 350)
+            rec.tap("fingertip", t, np.full((len(t), 12), k + start), None)
+            rec.on_event("start", {"window_start_s": t0})
+            rec.on_event("final", {"release_s": t0 + 1.5})
+        return rec.written
+
+    assert record(3) == ["trial-00001.npz", "trial-00002.npz", "trial-00003.npz"]
+    third = (out / "trial-00003.npz").read_bytes()
+    manifest = json.loads((out / "manifest.json").read_text())
+    manifest["trials"] = [t for t in manifest["trials"] if t["file"] != "trial-00002.npz"]
+    (out / "manifest.json").write_text(json.dumps(manifest))
+    (out / "trial-00002.npz").unlink()
+    (out / "trial-00005.npz").write_bytes(b"someone else's file")
+    assert record(2, start=10.0) == ["trial-00004.npz", "trial-00006.npz"]
+    assert (out / "trial-00003.npz").read_bytes() == third
+    assert (out / "trial-00005.npz").read_bytes() == b"someone else's file"
+    files = [t["file"] for t in open_dataset(out).manifest["trials"]]
+    assert files == ["trial-00001.npz", "trial-00003.npz", "trial-00004.npz", "trial-00006.npz"]
+    assert main(["dataset", "check", str(out), "--no-progress"]) == 0

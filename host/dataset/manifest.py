@@ -66,7 +66,14 @@ class DatasetWriter:
         self.checkpoint = checkpoint
 
     def next_file(self):
-        return trial_file_name(len(self.manifest["trials"]) + 1)
+        """The first trial file name after the listed trials that neither the manifest
+        lists nor the folder holds: adding a trial never overwrites a file, whatever the
+        folder holds (a trial removed from the manifest by hand, a stray file)."""
+        listed = {t["file"] for t in self.manifest["trials"]}
+        index = len(listed) + 1
+        while trial_file_name(index) in listed or (self.path / trial_file_name(index)).exists():
+            index += 1
+        return trial_file_name(index)
 
     def add(self, trial):
         file = self.next_file()
