@@ -6,7 +6,8 @@ bounded queue that consumers read with `batches()` or get through a callback. A 
 thread keeps the link alive: it handshakes (asks for a HELLO, sends START), pings for clock
 alignment, and when the port fails (the board reset or was unplugged) closes it, reopens it
 when it comes back and handshakes again. Nothing a device sends can crash it; everything
-lost is counted. With `record`, every byte read is also appended to a log file, which
+lost is counted. With `record`, every byte read is also appended to a log file, flushed
+after each read of the port (so a killed process loses nothing it read), which
 `neurohand decode` reads back.
 """
 
@@ -220,6 +221,7 @@ class Receiver:
         self._arrival = self.clock()
         if self._record is not None:
             self._record.write(data)
+            self._record.flush()  # every read reaches the file: a kill loses at most this one
         with self._lock:
             self._reader.feed(data)
 

@@ -206,3 +206,52 @@ def test_receive_on_a_missing_port_is_one_clear_line(capsys):
     assert main(["receive", "--port", "/dev/neurohand-no-such-port"]) == 2
     err = capsys.readouterr().err
     assert "cannot open /dev/neurohand-no-such-port" in err and err.count("\n") == 1
+
+
+@pytest.mark.parametrize("signal_name", ["SIGTERM", "SIGKILL"])
+def test_a_killed_capture_keeps_every_byte_it_read(link, tmp_path, signal_name):
+    """`neurohand receive --record` in its own process, fed 24,000 bytes of frames on a
+    pseudo-terminal, killed 1 s after they end: the log holds every byte, and SIGTERM ends
+    it as Ctrl-C does, with its summary and exit status 0."""
+    import signal
+    import subprocess
+    import sys
+
+    board = ScriptedBoard(link, session=0x6666)
+    log = tmp_path / "capture.log"
+    proc = subprocess.Popen(
+        [sys.executable, "-c", "import sys; from neurohand.cli import main; sys.exit(main())",
+         "receive", "--port", link, "--record", str(log)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        assert _wait(lambda: CMD_HELLO in board.read_commands(), timeout=20)
+        sent = 0
+        w = 0
+        while sent < 24_000:
+            board.window.clear()
+            for t in range(0, 20, 2):
+                board.window.add(0, t)
+                board.window.add(1, t + 1)
+            sent += board.sender.send_spikes(20 * w, board.window)
+            w += 1
+            time.sleep(0.002)
+        time.sleep(1.0)
+        proc.send_signal(getattr(signal, signal_name))
+        out, err = proc.communicate(timeout=20)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        board.unplug()
+    assert log.stat().st_size == sent
+    if signal_name == "SIGTERM":
+        assert proc.returncode == 0, err
+        assert "summary: " in out and "frames_ok %d" % w in out
+
+
+@pytest.mark.parametrize("duration", ["-1", "0", "nan", "inf"])
+def test_receive_refuses_a_duration_that_is_no_time(duration, capsys):
+    from neurohand.cli import main
+
+    assert main(["receive", "--port", "/dev/null", "--duration", duration]) == 2
+    assert "--duration must be a positive number" in capsys.readouterr().err

@@ -7,7 +7,9 @@ take; `neurohand --help`, or a name that is no command, builds the whole parser.
 
 import argparse
 import importlib
+import signal
 import sys
+import threading
 
 from .. import __version__
 from .common import CliError
@@ -47,6 +49,7 @@ def main(argv=None):
     if args.command is None:
         parser.print_help()
         return 2
+    previous = _sigterm_as_interrupt()
     try:
         return args.func(args) or 0
     except CliError as error:
@@ -57,3 +60,19 @@ def main(argv=None):
         return 130
     except BrokenPipeError:
         return 0
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
+def _sigterm_as_interrupt():
+    """SIGTERM (a `kill`, a service manager, a closed terminal's shell) ends a command as
+    Ctrl-C does: what it was writing is closed and its summary printed. Returns the handler
+    it replaced (None off the main thread, where signals cannot be set)."""
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    return signal.signal(signal.SIGTERM, _interrupt)

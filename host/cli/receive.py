@@ -96,6 +96,8 @@ def _print_text(line):
 
 
 def run(args):
+    if args.duration is not None and not 0 < args.duration < float("inf"):
+        raise CliError("--duration must be a positive number of seconds, not %s" % args.duration)
     try:
         serial.serial_for_url(args.port, baudrate=args.baud, timeout=0).close()
     except (serial.SerialException, OSError, ValueError) as error:
