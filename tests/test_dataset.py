@@ -210,6 +210,26 @@ def _times_backwards(path):
     _raw_trial(path, _meta(), {"s.t": np.array([0.0, 0.2, 0.1]), "s.values": np.zeros((3, 2))})
 
 
+def _nan_values(path):
+    values = np.zeros((100, 2))
+    values[40:90, 0] = np.nan  # 50 NaN samples, as a dropped-out DAQ might write
+    _raw_trial(path, _meta(), {"s.t": np.arange(100.0) / 10, "s.values": values})
+
+
+def _infinite_values(path):
+    values = np.zeros((3, 2))
+    values[1, 1] = np.inf
+    _raw_trial(path, _meta(), {"s.t": np.arange(3.0), "s.values": values})
+
+
+def _nan_time(path):
+    _raw_trial(path, _meta(), {"s.t": np.array([0.0, np.nan, 0.2]), "s.values": np.zeros((3, 2))})
+
+
+def _huge_span(path):
+    _raw_trial(path, _meta(), {"s.t": np.array([0.0, 1.0, 1e9]), "s.values": np.zeros((3, 2))})
+
+
 def _missing_array(path):
     _raw_trial(path, _meta(), {"s.t": np.arange(3.0)})
 
@@ -243,6 +263,10 @@ def _damaged_zip_header(path):
         (_wrong_version, "trial format version 2"),
         (_shape_mismatch, "values of shape (4, 3), expected (4, 2)"),
         (_times_backwards, "times go backwards"),
+        (_nan_values, "values: 50 NaN or infinite (first in row 40)"),
+        (_infinite_values, "values: 1 NaN or infinite (first in row 1)"),
+        (_nan_time, "times: 1 NaN or infinite (first in row 1)"),
+        (_huge_span, "spans 1e+09 s; a trial may span at most 3600 s"),
         (_missing_array, "has no array"),
         (_unknown_label, "unknown object label 'teapot'"),
         (_bare_npy, "not an archive"),

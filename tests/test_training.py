@@ -122,6 +122,15 @@ def test_snn_classifier_learns_a_separable_problem():
     np.testing.assert_allclose(proba.sum(axis=1), 1.0, rtol=1e-5)
 
 
+@pytest.mark.parametrize("model", ["lstm", "transformer"])
+def test_a_training_whose_loss_is_not_finite_stops_with_an_error(model):
+    X, y = _separable()
+    X[3, 0, 5] = np.nan  # what a NaN sample in a trial would become (read_trial refuses it)
+    clf = Classifier(model, epochs=2, val_fraction=0.0)
+    with pytest.raises(ValueError, match="training diverged: the loss became nan"):
+        clf.fit(X.transpose(0, 2, 1), y)
+
+
 def test_temperature_scaling_recovers_a_known_temperature_and_keeps_decisions():
     rng = np.random.default_rng(0)
     scores = rng.normal(0.0, 3.0, (4000, 5))
@@ -447,6 +456,11 @@ def test_encode_then_train_from_the_spike_file(grasps, tmp_path, capsys):
     (["train", "--data", "/nonexistent", "--out", "m.pt", "--epochs", "0"], "--epochs"),
     (["export", "/nonexistent.pt", "--nir", "x.nir"], "no such file"),
     (["evaluate", "--data", "/nonexistent", "--repeats", "0"], "--repeats"),
+    (["train", "--data", "/nonexistent", "--out", "m.pt", "--lr", "inf"], "--lr must be"),
+    (["train", "--data", "/nonexistent", "--out", "m.pt", "--lr", "nan"], "--lr must be"),
+    (["train", "--data", "/nonexistent", "--out", "m.pt", "--bin-ms", "1e9"], "--bin-ms must"),
+    (["train", "--data", "/nonexistent", "--out", "m.pt", "--bin-ms", "0.001"], "--bin-ms must"),
+    (["encode", "--data", "/nonexistent", "--out", "s.npz", "--bin-ms", "inf"], "--bin-ms must"),
 ])  # fmt: skip
 def test_user_mistakes_are_one_clear_line(argv, message, capsys):
     assert main(argv) == 2

@@ -11,6 +11,23 @@ class CliError(Exception):
     """A user mistake or an unusable input: reported as one line, exit status 2."""
 
 
+# Spike bins: no finer than the encoders' 1 ms step, no wider than a second.
+BIN_MS_RANGE = (1.0, 1000.0)
+
+
+def check_bin_ms(bin_ms):
+    """CliError for a bin width outside BIN_MS_RANGE (NaN and infinities included)."""
+    low, high = BIN_MS_RANGE
+    if not low <= bin_ms <= high:
+        raise CliError("--bin-ms must be %g to %g ms, not %s" % (low, high, bin_ms))
+
+
+def check_positive(name, value):
+    """CliError unless value is a positive finite number."""
+    if not 0 < value < float("inf"):
+        raise CliError("%s must be a positive finite number, not %s" % (name, value))
+
+
 def print_json(obj):
     json.dump(obj, sys.stdout, indent=2, sort_keys=False)
     sys.stdout.write("\n")

@@ -6,7 +6,7 @@ from tqdm import tqdm
 
 from ..dataset import DatasetError, open_dataset
 from ..dataset.spikes import describe, encode_dataset, save_spikes
-from .common import CliError, output_path, print_json
+from .common import CliError, check_bin_ms, output_path, print_json
 
 
 def register(subparsers):
@@ -22,8 +22,7 @@ def register(subparsers):
 
 
 def run(args):
-    if not args.bin_ms > 0:
-        raise CliError("--bin-ms must be > 0")
+    check_bin_ms(args.bin_ms)
     if args.workers is not None and args.workers < 1:
         raise CliError("--workers must be >= 1")
     output_path(args.out)

@@ -17,7 +17,7 @@ from ..training.estimator import (
     Classifier,
 )
 from ..training.networks import LAVA_DL_SETTINGS, MODEL_KINDS
-from .common import CliError, LazyBar, output_path, print_json
+from .common import CliError, LazyBar, check_bin_ms, check_positive, output_path, print_json
 
 
 def add_training_arguments(p):
@@ -92,10 +92,10 @@ def snn_settings(args):
 def check_training_arguments(args):
     if args.epochs < 1 or (args.batch_size or 1) < 1 or args.patience < 1:
         raise CliError("--epochs, --batch-size and --patience must be >= 1")
-    if args.lr is not None and not args.lr > 0:
-        raise CliError("--lr must be > 0")
-    if args.bin_ms is not None and not args.bin_ms > 0:
-        raise CliError("--bin-ms must be > 0")
+    if args.lr is not None:
+        check_positive("--lr", args.lr)
+    if args.bin_ms is not None:
+        check_bin_ms(args.bin_ms)
 
 
 def open_source(args, progress):

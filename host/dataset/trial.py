@@ -34,6 +34,7 @@ import numpy as np
 
 TRIAL_FORMAT = "neurohand-trial"
 TRIAL_VERSION = 1
+MAX_SPAN_S = 3600.0  # a trial is a grasp, not a day: and encoding grows with the span
 
 
 class DatasetError(Exception):
@@ -169,7 +170,17 @@ def _stream(path, name, described, arrays):
         path,
         where + ": values of shape %s, expected (%d, %d)" % (values.shape, len(t), len(channels)),
     )
+    _finite(path, where + ": times", t)
     _check(bool(np.all(np.diff(t) >= 0)), path, where + ": times go backwards")
+    _check(
+        len(t) == 0 or t[-1] - t[0] <= MAX_SPAN_S,
+        path,
+        where
+        + ": spans %.3g s; a trial may span at most %g s"
+        % (t[-1] - t[0] if len(t) else 0, MAX_SPAN_S),
+    )
+    if values.dtype.kind == "f":
+        _finite(path, where + ": values", values)
     source = arrays.get(name + ".source")
     if source is not None:
         _check(source.shape == t.shape, path, where + ": one source id per row")
@@ -184,6 +195,18 @@ def _stream(path, name, described, arrays):
         sources=described.get("sources"),
         kinds=described.get("kinds"),
     )
+
+
+def _finite(path, what, array):
+    """NaN or infinite samples are an error, not something to train on: they silence a
+    receptor for the rest of a trial and turn a network's weights to NaN."""
+    bad = ~np.isfinite(array)
+    if bad.any():
+        row = int(np.argwhere(bad)[0][0])
+        raise DatasetError(
+            "%s: %s: %d NaN or infinite (first in row %d); remove or interpolate them"
+            % (path, what, int(bad.sum()), row)
+        )
 
 
 def _check(ok, path, message):

@@ -165,6 +165,11 @@ class Classifier:
             labels = torch.from_numpy(y[idx]).to(device)
             output = self.network_(X[idx].to(device))
             batch_loss = networks.loss(self.model, output, labels)
+            if not torch.isfinite(batch_loss):
+                raise ValueError(
+                    "training diverged: the loss became %s (a lower --lr, or inputs with "
+                    "NaN or infinite values?)" % float(batch_loss)
+                )
             optimizer.zero_grad()
             batch_loss.backward()
             optimizer.step()
