@@ -4,6 +4,7 @@ evaluation protocol, NIR export into snnTorch, and the train / evaluate / export
 bench snn commands."""
 
 import json
+import zipfile
 
 import numpy as np
 import pytest
@@ -258,6 +259,54 @@ def test_model_file_round_trip_without_pickle(tmp_path):
     torch.save({"format": "something else"}, tmp_path / "other.pt")
     with pytest.raises(modelfile.ModelFileError, match="not a neurohand-model"):
         modelfile.load(tmp_path / "other.pt")
+
+
+def _saved_model(tmp_path, **changes):
+    X, y = _separable()
+    clf = Classifier("snn", epochs=1, settings=TINY_SNN, val_fraction=0.0).fit(X, y)
+    spec = {"input": "spikes", "bin_ms": 20.0, "sensors": "all", "bins": 30}
+    d = modelfile.to_dict(clf, ["a", "b", "c"], "object", spec, ["ch%d" % i for i in range(6)])
+    for key, value in changes.items():
+        if key in ("bin_ms", "channels"):
+            d["inputs"][key] = value
+        else:
+            d[key] = value
+    path = tmp_path / "m.pt"
+    modelfile.save(path, d)
+    return path
+
+
+def test_a_damaged_model_file_is_refused(tmp_path):
+    """4 KB zeroed inside the tensor data: torch would load it (it checks no CRC)."""
+    path = _saved_model(tmp_path)
+    data = bytearray(path.read_bytes())
+    with zipfile.ZipFile(path) as archive:
+        member = max(archive.infolist(), key=lambda m: m.file_size)
+        start = member.header_offset + 30 + len(member.filename.encode()) + len(member.extra)
+    size = min(4096, member.compress_size)
+    data[start : start + size] = bytes(size)
+    path.write_bytes(bytes(data))
+    with pytest.raises(modelfile.ModelFileError, match="damaged .* fails its CRC check"):
+        modelfile.load(path)
+    rng = np.random.default_rng(2)
+    (tmp_path / "random.pt").write_bytes(rng.integers(0, 256, 5000, dtype=np.uint8).tobytes())
+    with pytest.raises(modelfile.ModelFileError) as error:
+        modelfile.load(tmp_path / "random.pt")
+    assert "not a model file" in str(error.value) and "\n" not in str(error.value)
+
+
+@pytest.mark.parametrize("changes, message", [
+    ({"classes": ["a", "b"]}, "2 classes for 3 outputs"),
+    ({"channels": ["x"] * 5}, "5 channels for 6 inputs"),
+    ({"bin_ms": 0.0}, "bin width 0.0"),
+    ({"bin_ms": float("nan")}, "bin width nan"),
+    ({"n_inputs": 7}, "7 inputs"),
+])  # fmt: skip
+def test_a_model_whose_lists_do_not_fit_its_weights_is_refused(tmp_path, changes, message):
+    path = _saved_model(tmp_path, **changes)
+    with pytest.raises(modelfile.ModelFileError, match="inconsistent model file") as error:
+        modelfile.load(path)
+    assert message in str(error.value) and "\n" not in str(error.value)
 
 
 def test_input_gains_equalise_the_channels_mean_drive():

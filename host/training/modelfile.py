@@ -18,6 +18,8 @@ A model file (torch.save of one dict) holds
 """
 
 import os
+import zipfile
+import zlib
 
 import numpy as np
 import torch
@@ -82,24 +84,65 @@ def save(path, model_dict):
         raise OSError("cannot write %s: %s" % (path, error)) from None
 
 
+def _check_archive(path):
+    """A model file is torch's zip archive: refuse anything else, and a damaged one (a
+    member whose CRC fails), before torch reads it, which checks no CRC."""
+    try:
+        with zipfile.ZipFile(path) as archive:
+            damaged = archive.testzip()
+    except FileNotFoundError:
+        raise ModelFileError("%s: no such file" % path) from None
+    except IsADirectoryError:
+        raise ModelFileError("%s: a folder, not a model file" % path) from None
+    except (zipfile.BadZipFile, OSError, EOFError, zlib.error, NotImplementedError) as error:
+        raise ModelFileError("%s: not a model file (%s)" % (path, str(error).split("\n")[0]))
+    if damaged is not None:
+        raise ModelFileError("%s: damaged (%s fails its CRC check)" % (path, damaged))
+
+
+def _check_fit(path, d):
+    """The class list, the channel list and the bin width must fit the weights."""
+    n_inputs, n_classes = d.get("n_inputs"), d.get("n_classes")
+    classes, inputs = d.get("classes"), d.get("inputs")
+    if not isinstance(classes, list) or len(classes) != n_classes:
+        raise ModelFileError("%s: inconsistent model file (%s classes for %s outputs)"
+                             % (path, len(classes) if isinstance(classes, list) else "no",
+                                n_classes))  # fmt: skip
+    if not isinstance(inputs, dict):
+        raise ModelFileError("%s: inconsistent model file (no inputs record)" % path)
+    channels = inputs.get("channels")
+    if channels is not None and (not isinstance(channels, list) or len(channels) != n_inputs):
+        raise ModelFileError("%s: inconsistent model file (%s channels for %s inputs)"
+                             % (path, len(channels) if isinstance(channels, list) else "no",
+                                n_inputs))  # fmt: skip
+    bin_ms = inputs.get("bin_ms")
+    if bin_ms is not None and (isinstance(bin_ms, bool) or not isinstance(bin_ms, (int, float))
+                               or not 0 < bin_ms < float("inf")):  # fmt: skip
+        raise ModelFileError("%s: inconsistent model file (bin width %r)" % (path, bin_ms))
+
+
 def load(path):
     """(model dict, estimator.Classifier ready to predict); ModelFileError when the file is
-    missing, not a model file, or of another version."""
+    missing, not a model file, damaged, of another version, or inconsistent."""
+    _check_archive(path)
     try:
         d = torch.load(path, map_location="cpu", weights_only=True)
     except FileNotFoundError:
         raise ModelFileError("%s: no such file" % path) from None
     except Exception as error:  # torch raises many kinds for a file that is not its own
-        raise ModelFileError("%s: not a readable model file (%s)" % (path, error)) from None
+        first = str(error).strip().split("\n")[0][:120]
+        raise ModelFileError("%s: not a readable model file (%s)" % (path, first)) from None
     if not isinstance(d, dict) or d.get("format") != MODEL_FORMAT:
         raise ModelFileError("%s: not a %s file" % (path, MODEL_FORMAT))
     if d.get("version") != MODEL_VERSION:
         raise ModelFileError("%s: model format version %r (this neurohand reads %d)"
                              % (path, d.get("version"), MODEL_VERSION))  # fmt: skip
+    _check_fit(path, d)
     try:
         return d, _classifier(d)
     except (KeyError, TypeError, ValueError, RuntimeError) as error:
-        raise ModelFileError("%s: inconsistent model file (%s)" % (path, error)) from None
+        first = str(error).strip().split("\n")[0][:160]
+        raise ModelFileError("%s: inconsistent model file (%s)" % (path, first)) from None
 
 
 def _classifier(d):
