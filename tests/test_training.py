@@ -88,6 +88,15 @@ def test_spike_tensor_round_trip_and_bad_files(tensor, tmp_path):
     save_spikes(tmp_path / "bad.npz", bad)
     with pytest.raises(DatasetError, match="labels.object"):
         load_spikes(tmp_path / "bad.npz")
+    # the spikes' compressed bytes damaged inside the archive (the deflate stream breaks)
+    data = bytearray(path.read_bytes())
+    with zipfile.ZipFile(path) as archive:
+        member = archive.getinfo("spikes.npy")
+        start = member.header_offset + 30 + len(member.filename.encode()) + len(member.extra)
+    data[start + 10 : start + 2000] = bytes(range(256)) * 7 + bytes(1990 - 256 * 7)
+    (tmp_path / "damaged.npz").write_bytes(bytes(data))
+    with pytest.raises(DatasetError, match="damaged.npz: not a readable spike-tensor file"):
+        load_spikes(tmp_path / "damaged.npz")
 
 
 def test_rebinning_a_spike_file_keeps_every_spike(tensor, tmp_path):

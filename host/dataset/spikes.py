@@ -20,6 +20,7 @@ encoders/trial.py (fingertip, skin-force, skin-accel, skin-temp, proprio), which
 import json
 import os
 import zipfile
+import zlib
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 
@@ -114,8 +115,11 @@ def load_spikes(path):
             arrays = {name: npz[name] for name in npz.files}
     except FileNotFoundError:
         _fail(path, "no such file")
-    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as error:
-        _fail(path, "not a readable spike-tensor file (%s)" % error)
+    # zlib.error: a damaged deflate stream; NotImplementedError / RuntimeError: zipfile's
+    # answers to some damaged headers (an "unsupported" method, an "encrypted" member).
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError, zlib.error, NotImplementedError,
+            RuntimeError) as error:  # fmt: skip
+        _fail(path, "not a readable spike-tensor file (%s)" % str(error).split("\n")[0])
     try:
         meta = json.loads(bytes(arrays["meta"]).decode())
     except (KeyError, ValueError, UnicodeDecodeError):

@@ -95,7 +95,8 @@ def _check_archive(path):
     except IsADirectoryError:
         raise ModelFileError("%s: a folder, not a model file" % path) from None
     except (zipfile.BadZipFile, OSError, EOFError, zlib.error, NotImplementedError) as error:
-        raise ModelFileError("%s: not a model file (%s)" % (path, str(error).split("\n")[0]))
+        first = str(error).split("\n")[0]
+        raise ModelFileError("%s: not a model file (%s)" % (path, first)) from None
     if damaged is not None:
         raise ModelFileError("%s: damaged (%s fails its CRC check)" % (path, damaged))
 
