@@ -95,10 +95,21 @@ def test_hil_command_json_and_record(tmp_path, capsys):
     [
         (["hil", "--faults", "bogus=1"], "unknown fault 'bogus'"),
         (["hil", "--faults", "ber=2"], "ber"),
-        (["hil", "--duration", "0"], "--duration must be positive"),
+        (["hil", "--duration", "0"], "--duration must be a positive finite number"),
+        (["hil", "--duration", "inf"], "--duration must be a positive finite number"),
+        (["hil", "--baud", "0"], "--baud must be at least 1200"),
+        (["hil", "--drift-ppm", "nan"], "--drift-ppm must be within"),
+        (["hil", "--faults", "slow_bus=abc"], "slow_bus=abc: expected US[@START-END]"),
+        (["run", "--sim", "--model", "m.pt", "--duration", "0"], "--duration must be"),
+        (["run", "--sim", "--model", "m.pt", "--duration", "inf"], "--duration must be"),
+        (["record", "--sim", "--label", "mug", "--out", "x", "--duration", "0"], "--duration"),
+        (
+            ["record", "--sim", "--label", "unicorn:top", "--out", "/tmp/nh-x"],
+            "the simulated hand grasps",
+        ),
     ],
 )
-def test_hil_user_mistakes_are_one_line(argv, message, capsys):
+def test_hil_run_and_record_user_mistakes_are_one_line(argv, message, capsys):
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert message in err and "Traceback" not in err and err.count("\n") == 1

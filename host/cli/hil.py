@@ -2,7 +2,7 @@
 
 from hil_sim.run import run_hil
 
-from .common import CliError, print_json
+from .common import CliError, check_positive, print_json
 
 
 def register(subparsers):
@@ -35,8 +35,13 @@ def register(subparsers):
 
 
 def run(args):
-    if args.duration <= 0:
-        raise CliError("--duration must be positive")
+    check_positive("--duration", args.duration)
+    if args.duration > 24 * 3600:
+        raise CliError("--duration is at most a day (%g s)" % (24 * 3600))
+    if args.baud < 1200:
+        raise CliError("--baud must be at least 1200, not %d" % args.baud)
+    if not abs(args.drift_ppm) <= 1000:  # also NaN
+        raise CliError("--drift-ppm must be within +-1000 ppm, not %s" % args.drift_ppm)
     try:
         result = run_hil(
             args.duration,

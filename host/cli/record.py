@@ -12,7 +12,7 @@ from ..dataset import DatasetError
 from ..layout import FINGERTIP_RATE_HZ
 from ..live.recorder import Recorder, check_output, load_board_calibration, parse_label
 from ..sensors.optoforce import SPEED_333_HZ, rate_hz
-from .common import CliError
+from .common import CliError, check_positive
 from .run import Printer, add_source_arguments, check_sources, run_live
 
 
@@ -39,6 +39,8 @@ def run(args):
         raise CliError(str(error)) from None
     if args.trials is not None and args.trials < 1:
         raise CliError("--trials must be >= 1")
+    if args.duration is not None:
+        check_positive("--duration", args.duration)
     calibration = _board_calibration(args)
     check_sources(args)
     try:
@@ -103,6 +105,13 @@ def _record_sim(args, labels, on_event, done, recorder):
     from hil_sim.live_hand import STRETCH_FULL_MM, SimulatedHand
     from hil_sim.live_run import SimulatedHandLink
 
+    from ..dataset.labels import OBJECTS, POSES
+
+    if labels["object"] not in OBJECTS or (labels["pose"] or POSES[0]) not in POSES:
+        raise CliError(
+            "the simulated hand grasps %s, in the poses %s; not %r (a real hand "
+            "records any label)" % (", ".join(OBJECTS), ", ".join(POSES), args.label)
+        )
     try:
         hand = SimulatedHand.of(labels["object"], labels["pose"], args.trials or 3, args.seed)
     except (ValueError, KeyError) as error:

@@ -15,7 +15,7 @@ from ..live.segmenter import Segmenter, SegmenterParams
 from ..live.sources import open_sources
 from ..serial_link import PortError
 from ..training import modelfile
-from .common import CliError
+from .common import CliError, check_positive
 
 
 def register(subparsers):
@@ -213,6 +213,8 @@ def run_live(model, classifier, ports, duration_s, printer, grip=None, stop=None
 
 
 def run(args):
+    if args.duration is not None:
+        check_positive("--duration", args.duration)
     model, classifier = load_live_model(args.model)
     check_sources(args)
     check_policy(args)
