@@ -610,3 +610,36 @@ def test_zipfile_damage_helper_really_hits_zipfile(tmp_path):
     with pytest.raises(NotImplementedError):
         with zipfile.ZipFile(path) as z:
             z.read(z.namelist()[0])
+
+
+def test_archives_declaring_more_than_they_hold_are_refused_before_reading(tmp_path, monkeypatch):
+    """A .npy header claiming a 10**13 x 12 array, and a member that inflates past the limit:
+    both refused from the zip directory and the header, before NumPy allocates anything."""
+    import io
+    import zipfile
+
+    from neurohand.dataset import archive
+    from neurohand.dataset.spikes import load_spikes
+
+    path = tmp_path / "trial-00001.npz"
+    write_trial(path, _trial())
+    with zipfile.ZipFile(path) as z:
+        members = {name: z.read(name) for name in z.namelist()}
+    header = io.BytesIO()
+    np.lib.format.write_array_header_1_0(
+        header, {"descr": "<f8", "fortran_order": False, "shape": (10**13, 12)}
+    )
+    name = next(n for n in members if n.endswith(".values.npy"))
+    members[name] = header.getvalue() + members[name][-96:]
+    with zipfile.ZipFile(path, "w") as z:
+        for member, data in members.items():
+            z.writestr(member, data)
+    with pytest.raises(DatasetError, match=r"declares a 10000000000000x12 float64 array"):
+        read_trial(path)
+
+    monkeypatch.setattr(archive, "MAX_MEMBER_BYTES", 1 << 20)
+    big = tmp_path / "big.npz"
+    np.savez_compressed(big, spikes=np.zeros((4, 1 << 20), dtype=np.uint8))  # 4 MB of zeros
+    assert big.stat().st_size < 100_000
+    with pytest.raises(DatasetError, match=r"spikes.npy inflates to 0.00419 GB"):
+        load_spikes(big)

@@ -28,6 +28,7 @@ import numpy as np
 
 from ..encoders import by_kind
 from ..encoders import trial as trial_encoding
+from .archive import check_npz
 from .trial import DatasetError
 
 SPIKES_FORMAT = "neurohand-spike-tensor"
@@ -110,6 +111,7 @@ def load_spikes(path):
         _fail(path, "no such file or dataset folder")
     if not zipfile.is_zipfile(path):
         _fail(path, "not a spike-tensor file (an .npz archive from neurohand encode)")
+    check_npz(path, lambda message: _fail(path, "not a readable spike-tensor file (%s)" % message))
     try:
         with np.load(path, allow_pickle=False) as npz:
             arrays = {name: npz[name] for name in npz.files}

@@ -32,6 +32,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .archive import check_npz
+
 TRIAL_FORMAT = "neurohand-trial"
 TRIAL_VERSION = 1
 MAX_SPAN_S = 3600.0  # a trial is a grasp, not a day: and encoding grows with the span
@@ -116,6 +118,17 @@ def read_trial(path, label_sets=None):
     try:
         with open(path, "rb") as f:
             data = f.read()
+    except FileNotFoundError:
+        raise DatasetError("%s: no such trial file" % path) from None
+    except OSError as error:
+        raise DatasetError("%s: not a readable trial (%s)" % (path, error)) from None
+    if data[:2] == b"PK":  # an archive: checked before NumPy allocates what it declares
+
+        def fail(message):
+            raise DatasetError("%s: not a readable trial (%s)" % (path, message))
+
+        check_npz(io.BytesIO(data), fail)
+    try:
         archive = np.load(io.BytesIO(data), allow_pickle=False)
         if not isinstance(archive, np.lib.npyio.NpzFile):
             raise ValueError("a single .npy array, not an archive")
