@@ -317,7 +317,8 @@ def test_unknown_label_in_the_manifest(dataset_dir):
         (b"\xff\xfe garbage", "manifest.json: not readable JSON"),
         (b'{"format": "something-else"}', "manifest.json: not a neurohand-dataset manifest"),
         (b'{"format": "neurohand-dataset", "version": 9}', "dataset format version 9"),
-        (b'{"format": "neurohand-dataset", "version": 1}', "'label_sets' missing"),
+        (b'{"format": "neurohand-dataset", "version": 1}', "manifest.label_sets is missing"),
+        (b'{"format": "neurohand-dataset", "version": "1"}', "version '1' (this neurohand reads"),
     ],
 )
 def test_missing_or_garbled_manifest(dataset_dir, content, message):
@@ -643,3 +644,47 @@ def test_archives_declaring_more_than_they_hold_are_refused_before_reading(tmp_p
     assert big.stat().st_size < 100_000
     with pytest.raises(DatasetError, match=r"spikes.npy inflates to 0.00419 GB"):
         load_spikes(big)
+
+
+def _manifest_with(dataset_dir, edit):
+    import json
+
+    path = dataset_dir / "manifest.json"
+    manifest = json.loads(path.read_text())
+    edit(manifest)
+    path.write_text(json.dumps(manifest))
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda m: m.update(label_sets=[["mug"]]), "manifest.label_sets must be an object, not [["),
+    (lambda m: m["trials"][0].update(labels=["mug"]), "manifest.trials[0].labels must be an obj"),
+    (lambda m: m["trials"][1].update(file=7), "manifest.trials[1].file must be a string, not 7"),
+    (lambda m: m["streams"]["fingertip"].update(channels=12),
+     "manifest.streams.fingertip.channels must be a list, not 12"),
+    (lambda m: m["streams"]["fingertip"].update(rate_hz="350"),
+     "manifest.streams.fingertip.rate_hz must be a number, not '350'"),
+    (lambda m: m["label_sets"].update(object="mug"), "manifest.label_sets.object must be a list"),
+])  # fmt: skip
+def test_wrong_json_types_in_a_manifest_name_the_field(dataset_dir, edit, message, capsys):
+    from neurohand.cli import main
+
+    _manifest_with(dataset_dir, edit)
+    for command in ("check", "info"):
+        assert main(["dataset", command, str(dataset_dir)]) == 2
+        err = capsys.readouterr().err
+        assert message in err and "Traceback" not in err and err.count("\n") == 1
+
+
+@pytest.mark.parametrize("meta_change, message", [
+    ({"labels": ["mug"]}, "meta.labels must be an object"),
+    ({"streams": {"s": {"channels": "ab"}}}, "meta.streams.s.channels must be a list, not 'ab'"),
+    ({"streams": {"s": {"channels": ["a", "b"], "rate_hz": "10"}}},
+     "meta.streams.s.rate_hz must be a number, not '10'"),
+    ({"labels": {"object": 3}}, "meta.labels.object must be a string or null, not 3"),
+])  # fmt: skip
+def test_wrong_json_types_in_a_trial_meta_name_the_field(tmp_path, meta_change, message):
+    path = tmp_path / "trial-00001.npz"
+    _raw_trial(path, _meta(**meta_change), {"s.t": np.arange(3.0), "s.values": np.zeros((3, 2))})
+    with pytest.raises(DatasetError) as error:
+        read_trial(path)
+    assert message in str(error.value)

@@ -17,6 +17,7 @@ import json
 import os
 from pathlib import Path
 
+from . import schema
 from .trial import DatasetError, read_trial, write_trial
 
 DATASET_FORMAT = "neurohand-dataset"
@@ -208,17 +209,15 @@ def open_dataset(path):
         raise DatasetError("%s: not readable JSON (%s)" % (manifest_path, error)) from None
     if not isinstance(manifest, dict) or manifest.get("format") != DATASET_FORMAT:
         raise DatasetError("%s: not a %s manifest" % (manifest_path, DATASET_FORMAT))
-    if manifest.get("version") != DATASET_VERSION:
+    if manifest.get("version") != DATASET_VERSION or isinstance(manifest["version"], bool):
         raise DatasetError(
-            "%s: dataset format version %r (this neurohand reads %d)"
+            "%s: dataset format version %r (this neurohand reads the number %d)"
             % (manifest_path, manifest.get("version"), DATASET_VERSION)
         )
-    for key in ("label_sets", "streams", "trials"):
-        if not isinstance(manifest.get(key), (dict, list)):
-            raise DatasetError("%s: %r missing" % (manifest_path, key))
+    wrong = schema.problem(manifest, schema.MANIFEST, "manifest")
+    if wrong is not None:
+        raise DatasetError("%s: %s" % (manifest_path, wrong))
     for entry in manifest["trials"]:
-        if not isinstance(entry, dict) or "file" not in entry or "labels" not in entry:
-            raise DatasetError("%s: a trial entry without file and labels" % manifest_path)
         for kind, value in entry["labels"].items():
             names = manifest["label_sets"].get(kind)
             if value is not None and (names is None or value not in names):

@@ -32,6 +32,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import schema
 from .archive import check_npz
 
 TRIAL_FORMAT = "neurohand-trial"
@@ -149,14 +150,17 @@ def read_trial(path, label_sets=None):
     _check(isinstance(meta, dict), path, "no readable meta record")
     _check(meta.get("format") == TRIAL_FORMAT, path, "not a %s file" % TRIAL_FORMAT)
     _check(
-        meta.get("version") == TRIAL_VERSION,
+        meta.get("version") == TRIAL_VERSION and not isinstance(meta["version"], bool),
         path,
-        "trial format version %r (this neurohand reads %d)" % (meta.get("version"), TRIAL_VERSION),
+        "trial format version %r (this neurohand reads the number %d)"
+        % (meta.get("version"), TRIAL_VERSION),
     )
-    labels = meta.pop("labels", None)
-    described = meta.pop("streams", None)
-    _check(isinstance(labels, dict), path, "labels missing")
-    _check(isinstance(described, dict), path, "stream descriptions missing")
+    _check("labels" in meta, path, "labels missing")
+    _check("streams" in meta, path, "stream descriptions missing")
+    wrong = schema.problem(meta, schema.TRIAL_META, "meta")
+    _check(wrong is None, path, wrong)
+    labels = meta.pop("labels")
+    described = meta.pop("streams")
     if label_sets is not None:
         for kind, value in labels.items():
             if value is None:
