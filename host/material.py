@@ -20,6 +20,7 @@ paper's question (can wood and PVC be told apart without the differentiator?) is
 the confusion matrices of the data at hand, simulated or recorded.
 """
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -84,6 +85,8 @@ def temperature_channels(trial):
         fallback += channels
         if not forces or v[:, forces].sum(axis=1).mean() > CONTACT_FORCE_N:
             out += channels
+    if not fallback:
+        raise ValueError("the skin stream holds no samples")
     return out or fallback
 
 
@@ -117,6 +120,14 @@ def classifier(seed=0):
     return make_pipeline(
         FunctionTransformer(np.log10), StandardScaler(), SVC(kernel="linear", random_state=seed)
     )
+
+
+def trials_needed(n_materials, test_size=0.3):
+    """Fewest trials whose stratified splits put every material on both sides."""
+    n = n_materials
+    while math.ceil(test_size * n) < n_materials or n - math.ceil(test_size * n) < n_materials:
+        n += 1
+    return n
 
 
 def evaluate(features, labels, materials, seed=0, splits=5, test_size=0.3):

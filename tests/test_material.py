@@ -229,3 +229,26 @@ def test_cli(tmp_path, capsys):
     ds = open_dataset(out)
     assert [e["labels"]["material"] for e in ds.entries] == [m for m in MATERIALS for _ in "ab"]
     assert ds.load(7).streams["skin"].values.shape[1] == 8
+
+
+def test_material_user_mistakes_are_one_clear_line(tmp_path, capsys):
+    """Too few trials for the 70/30 splits, and skin streams without samples."""
+    from neurohand.cli import main
+    from neurohand.dataset import open_dataset, write_trial
+
+    data = tmp_path / "mat"
+    assert main(["simulate", "material", "--out", str(data), "--trials", "2", "--no-progress",
+                 "--workers", "1"]) == 0  # fmt: skip
+    capsys.readouterr()
+    assert main(["material", "--data", str(data), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert "8 trials of 4 materials; the 70/30 splits need at least 11" in err
+    dataset = open_dataset(data)
+    for i, entry in enumerate(dataset.entries):
+        trial = dataset.load(i)
+        skin = trial.streams["skin"]
+        skin.t, skin.values, skin.source = skin.t[:0], skin.values[:0], skin.source[:0]
+        write_trial(data / entry["file"], trial)
+    assert main(["material", "--data", str(data), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert "trial-00001.npz: the skin stream holds no samples" in err and err.count("\n") == 1

@@ -48,6 +48,12 @@ def run(args):
         raise CliError("%s: needs trials of at least two materials" % args.data)
     if min(labels.count(m) for m in materials) < 2:
         raise CliError("%s: needs at least two trials of every material" % args.data)
+    needed = material.trials_needed(len(materials))
+    if len(rows) < needed:
+        raise CliError(
+            "%s: %d trials of %d materials; the 70/30 splits need at least %d, to "
+            "put every material on both sides" % (args.data, len(rows), len(materials), needed)
+        )
     result = {
         "n_trials": len(rows),
         "materials": materials,
