@@ -144,6 +144,11 @@ def test_simulate_grasp_rejects_bad_arguments(tmp_path, capsys):
     assert "already holds a dataset" in capsys.readouterr().err
     assert main(["plot", "trial", str(tmp_path / "missing.npz"), "--out", "x.png"]) == 2
     assert "no such trial file" in capsys.readouterr().err
+    from neurohand.dataset import Trial, write_trial
+
+    write_trial(tmp_path / "empty.npz", Trial(labels={"object": "mug"}, streams={}, meta={}))
+    assert main(["plot", "trial", str(tmp_path / "empty.npz"), "--out", "x.png"]) == 2
+    assert "the trial holds no samples to plot" in capsys.readouterr().err
 
 
 def test_a_simulated_trial_round_trips_through_the_format(specs, tmp_path):

@@ -20,6 +20,8 @@ def run(args):
         trial = read_trial(args.file)
     except DatasetError as error:
         raise CliError(str(error)) from None
+    if not any(len(stream.t) for stream in trial.streams.values()):
+        raise CliError("%s: the trial holds no samples to plot" % args.file)
     try:
         plot_trial(trial, args.out)
     except (OSError, ValueError) as error:
