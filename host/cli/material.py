@@ -6,7 +6,7 @@ from tqdm import tqdm
 
 from .. import material
 from ..dataset import DatasetError, open_dataset
-from .common import CliError, print_json
+from .common import CliError, output_path, print_json
 
 
 def register(subparsers):
@@ -38,6 +38,9 @@ def _features(dataset, progress):
 
 
 def run(args):
+    for path in (args.plot, None if args.json == "-" else args.json):
+        if path:
+            output_path(path)  # before the features, not after
     try:
         dataset = open_dataset(args.data)
         rows, labels, files = _features(dataset, not args.no_progress)
