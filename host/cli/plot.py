@@ -24,6 +24,8 @@ def run(args):
         raise CliError("%s: the trial holds no samples to plot" % args.file)
     try:
         plot_trial(trial, args.out)
+    except DatasetError as error:  # what its encoding needs from the trial, missing
+        raise CliError(str(error)) from None
     except (OSError, ValueError) as error:
         raise CliError("cannot write %s: %s" % (args.out, error)) from None
     print("wrote %s" % args.out)

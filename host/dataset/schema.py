@@ -20,8 +20,8 @@ class Fields(dict):
 NAMES = [str]
 STREAM = Fields(
     channels=NAMES,
-    units=Optional(NAMES),
-    rate_hz=Optional(float),
+    units=NAMES,
+    rate_hz=float,
     event_driven=Optional(bool),
     kinds=Optional(NAMES),
     sources=Optional((None, [(str, int)], {str: (str, int)})),
