@@ -678,7 +678,7 @@ def test_wrong_json_types_in_a_manifest_name_the_field(dataset_dir, edit, messag
 @pytest.mark.parametrize("meta_change, message", [
     ({"labels": ["mug"]}, "meta.labels must be an object"),
     ({"streams": {"s": {"channels": "ab"}}}, "meta.streams.s.channels must be a list, not 'ab'"),
-    ({"streams": {"s": {"channels": ["a", "b"], "rate_hz": "10"}}},
+    ({"streams": {"s": {"channels": ["a", "b"], "units": ["N", "N"], "rate_hz": "10"}}},
      "meta.streams.s.rate_hz must be a number, not '10'"),
     ({"labels": {"object": 3}}, "meta.labels.object must be a string or null, not 3"),
 ])  # fmt: skip
