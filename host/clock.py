@@ -16,6 +16,9 @@ from collections import deque
 
 import numpy as np
 
+OUTLIER_SLACK_S = 1e-3  # beyond half its round trip, a ping may sit this far off the line
+MAX_DRIFT = 1e-3  # 1000 ppm: far beyond any crystal's error
+
 
 class ClockAlignment:
     def __init__(self, window=256, keep_fraction=0.25):
@@ -51,7 +54,19 @@ class ClockAlignment:
             # Too short a baseline for a slope: take the offset alone.
             self._fit = (float(np.mean(best[:, 1] - device_s)), 1.0)
             return
-        slope, offset = np.polyfit(device_s, best[:, 1], 1)
+        host_s = best[:, 1]
+        slope, offset = np.polyfit(device_s, host_s, 1)
+        # A ping that does not fit (an answer placed in the wrong session, a garbled time
+        # that passed its CRC) would pull the line far off: drop those far from the fit,
+        # further than their own round trip allows, and fit again.
+        residual = np.abs(host_s - (offset + slope * device_s))
+        inliers = residual <= 0.5 * best[:, 2] + OUTLIER_SLACK_S
+        if 2 <= inliers.sum() < len(best) and np.ptp(device_s[inliers]) >= 0.5:
+            slope, offset = np.polyfit(device_s[inliers], host_s[inliers], 1)
+        if abs(slope - 1.0) > MAX_DRIFT:
+            # No crystal is this far off: the fit is wrong, the offset alone is not.
+            self._fit = (float(np.median(host_s - device_s)), 1.0)
+            return
         self._fit = (float(offset), float(slope))
 
     @property

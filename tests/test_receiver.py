@@ -197,6 +197,24 @@ def test_clock_alignment_recovers_offset_and_drift():
     assert alignment.uncertainty_s < 0.001
 
 
+@pytest.mark.parametrize("wild_us", [10_000_000, -3_000_000, 2**32 - 1])
+def test_clock_alignment_ignores_pings_that_do_not_fit(wild_us):
+    """A few answers with quick round trips but wrong device times (placed in the wrong
+    session, or garbled past the CRC): the drift stays within 50 ppm of the truth."""
+    rng = np.random.default_rng(4)
+    alignment = ClockAlignment()
+    offset, ppm = 50.0, 25.0
+    for k in range(120):
+        device_us = k * 500_000
+        true_host = offset + device_us * 1e-6 / (1 + ppm * 1e-6)
+        up, down = 0.0002 + rng.exponential(0.001, 2)
+        if k in (30, 31, 77):
+            device_us = max(0, device_us + wild_us)
+            up = down = 0.0001  # the quickest round trips of all: the fit would keep them
+        alignment.add_ping(true_host - up, true_host + down, device_us)
+    assert alignment.drift_ppm == pytest.approx(ppm, abs=50)
+
+
 def test_receive_command_reports_and_records(link, tmp_path, capsys):
     """`neurohand receive` against a board that answers the handshake and streams 1 s of
     windows: JSON lines per second, a summary, and a byte log that decodes."""
