@@ -31,3 +31,12 @@ def _buffer(buf):
 
 
 ptr8 = ptr16 = ptr32 = _buffer
+
+
+def install():
+    """Make `import micropython` work under CPython too (the host runs firmware modules, the
+    HIL the whole firmware): the stand-in above, one definition for all of them. Returns
+    the module that `import micropython` now gives."""
+    import sys
+
+    return sys.modules.setdefault("micropython", micropython)

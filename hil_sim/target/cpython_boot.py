@@ -12,7 +12,6 @@ import runpy
 import sys
 import time
 import traceback
-import types
 
 _PERIOD = 1 << 30
 _MASK = _PERIOD - 1
@@ -45,11 +44,10 @@ def _install_clock(spec):
 
 
 def _install_micropython():
-    module = types.ModuleType("micropython")
-    module.const = lambda value: value
-    module.kbd_intr = lambda char: None
-    module.native = module.viper = lambda f: f
-    sys.modules["micropython"] = module
+    from shared_protocol import compat
+
+    module = compat.install()
+    module.kbd_intr = staticmethod(lambda char: None)  # the console link's Ctrl-C switch
     sys.print_exception = lambda error, file=sys.stderr: traceback.print_exception(
         type(error), error, error.__traceback__, file=file
     )

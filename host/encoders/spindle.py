@@ -9,10 +9,10 @@ its time-rescaling Poisson draw) under CPython, with the firmware's default para
 
 import importlib.util
 import random
-import sys
-import types
 
 import numpy as np
+
+from shared_protocol import compat
 
 from ..firmware_bundle import FIRMWARE
 
@@ -20,11 +20,7 @@ _TICK_US = 1000
 
 
 def _load_firmware_module(name):
-    if "micropython" not in sys.modules:  # what MicroPython has built in
-        stub = types.ModuleType("micropython")
-        stub.native = stub.viper = lambda f: f
-        stub.const = lambda x: x
-        sys.modules["micropython"] = stub
+    compat.install()  # what MicroPython has built in
     spec = importlib.util.spec_from_file_location("neurohand_firmware_" + name,
                                                   FIRMWARE / (name + ".py"))  # fmt: skip
     module = importlib.util.module_from_spec(spec)
