@@ -10,6 +10,7 @@ other half in the real interpreter: no heap growth at the same extremes.
 
 import ast
 import random
+import sys
 import types
 from array import array
 
@@ -17,6 +18,7 @@ import pytest
 from conftest import ROOT
 
 import shared_protocol
+from shared_protocol import compat
 from shared_protocol.constants import ENCODER_PARAM_NAMES, ENCODER_PARAM_RANGES
 
 SMALL_INT = 2**30
@@ -79,10 +81,7 @@ def _load_checked(path, package, functions, widest):
 
 @pytest.fixture
 def micropython_stub(monkeypatch):
-    stub = types.ModuleType("micropython")
-    stub.native = stub.viper = lambda f: f
-    stub.const = lambda x: x
-    monkeypatch.setitem(__import__("sys").modules, "micropython", stub)
+    monkeypatch.setitem(sys.modules, "micropython", compat.micropython)
 
 
 class _Sink:
