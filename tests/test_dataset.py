@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import ROOT
 
 from neurohand.cli import main
 from neurohand.dataset import (
@@ -23,7 +24,9 @@ from neurohand.dataset import (
 from neurohand.dataset.labels import PAPER_LABEL_SETS
 from neurohand.importers import icub
 
-ICUB = Path("/work/shared/data/icub_grasp")
+# The real iCub recordings are not ours to ship: NEUROHAND_ICUB_DATA names a copy (the CI
+# machine's is set in .ci/run), else the workplace's shared folder beside the checkout.
+ICUB = Path(os.environ.get("NEUROHAND_ICUB_DATA", ROOT.parent / "shared" / "data" / "icub_grasp"))
 needs_icub = pytest.mark.skipif(
     not (ICUB / "iCubGraspDataset").is_dir(), reason="the iCub grasp dataset is not in " + str(ICUB)
 )

@@ -297,7 +297,10 @@ def test_record_keeps_a_loadable_dataset_when_killed(tmp_path):
         proc.send_signal(signal.SIGKILL)
         proc.wait()
     dataset = open_dataset(out)
-    assert len(dataset) >= 1
+    # exactly the complete trials are listed: each file once, no partial or temporary file
+    listed = sorted(e["file"] for e in dataset.entries)
+    assert listed == sorted(p.name for p in out.glob("trial-*.npz"))
+    assert sorted(p.name for p in out.iterdir()) == sorted(listed + ["manifest.json"])
     for k in range(len(dataset)):
         trial = dataset.load(k)
         assert trial.labels["object_pose"] == "mug/top"

@@ -90,8 +90,14 @@ def test_material_command_json_and_plot(material_dataset, tmp_path, capsys):
                  "--plot", str(out_png), "--no-progress"]) == 0  # fmt: skip
     result = json.loads(out_json.read_text())
     for key in ("accuracy_with_differentiator", "accuracy_without_differentiator"):
-        assert 0 <= result[key]["mean"] <= 1 and result[key]["std"] >= 0
-        assert set(result[key]["confusion"]) == {"wood", "iron", "PVC", "LDPE"}
+        confusion = result[key]["confusion"]
+        assert set(confusion) == {"wood", "iron", "PVC", "LDPE"}
+        # 5 splits x 4 test trials (30 % of 12), each counted once; the mean accuracy is
+        # the confusion matrix's diagonal share, split by split
+        total = sum(sum(row.values()) for row in confusion.values())
+        correct = sum(confusion[m][m] for m in confusion)
+        assert total == 5 * 4 and len(result[key]["per_split"]) == 5
+        assert result[key]["mean"] == pytest.approx(correct / total)
     assert result["n_trials"] == 12 and len(result["trials"]) == 12
     assert out_png.stat().st_size > 10_000
     assert "accuracy_with_differentiator" in capsys.readouterr().out
