@@ -28,6 +28,7 @@ import numpy as np
 
 from ..encoders import by_kind
 from ..encoders import trial as trial_encoding
+from ..encoders.hand import use_one_thread
 from .archive import check_npz
 from .trial import DatasetError
 
@@ -207,7 +208,8 @@ def encode_dataset(dataset, bin_ms=20.0, workers=None, seed=0, progress=None, ca
             if progress:
                 progress(1)
     else:
-        pool = ProcessPoolExecutor(workers)
+        # one process per CPU, each encoding on one thread: no oversubscription
+        pool = ProcessPoolExecutor(workers, initializer=use_one_thread)
         try:
             for result in pool.map(_encode_one, jobs, chunksize=8):
                 results.append(result)

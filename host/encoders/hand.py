@@ -135,8 +135,20 @@ def _as_times(times_s):
     return times_s
 
 
+_one_thread = False
+
+
+def use_one_thread():
+    """From now on, encoders of this process default to one thread (for a worker process of
+    a pool that already runs one process per CPU: two threads each would oversubscribe)."""
+    global _one_thread
+    _one_thread = True
+
+
 def default_threads():
-    """2 where this process may run on two or more CPUs, else 1."""
+    """2 where this process may run on two or more CPUs, else 1 (1 after use_one_thread)."""
+    if _one_thread:
+        return 1
     try:
         cpus = len(os.sched_getaffinity(0))
     except AttributeError:  # not on Linux
