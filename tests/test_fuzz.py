@@ -151,3 +151,35 @@ def test_reader_memory_is_bounded():
     assert len(reader._run) == C.MAX_ENCODED and reader.counters()["pending_bytes"] == 0
     reader.feed(b"\x00" + CLEAN)
     assert reader.oversize_frames == 1 and reader.frames_ok == CLEAN.count(0)
+
+
+def test_the_fast_decoder_is_reentrant():
+    """Two threads decoding different logs at once (cffi releases the GIL during a call) get
+    what each gets alone: the decoder keeps no state between or across calls."""
+    import threading
+
+    from neurohand.fastdecode import decode_log as fast
+
+    rng = np.random.default_rng(9)
+    clean = bytes(_clean_log())
+    damaged = bytearray(clean)
+    for at in rng.integers(0, len(damaged), 200):
+        damaged[at] ^= 0x10
+    logs = [clean * 20, bytes(damaged) * 20]
+    alone = [fast(log) for log in logs]
+    results = {}
+
+    def decode(k):
+        results[k] = [fast(logs[k % 2]) for _ in range(15)]
+
+    threads = [threading.Thread(target=decode, args=(k,)) for k in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    for k, runs in results.items():
+        want = alone[k % 2]
+        for got in runs:
+            assert got[0] == want[0]
+            for a, b in zip(got[1:], want[1:]):
+                np.testing.assert_array_equal(a, b)

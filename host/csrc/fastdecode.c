@@ -31,21 +31,21 @@ typedef struct {
     int n_unchecked;
 } nh_session;
 
-static uint16_t crc_table[256];
-
-static void crc_init(void) {
+/* The CRC table lives in each call's frame, not in a static: cffi releases the GIL around
+ * a call, and two threads decoding at once must not share any state. */
+static void crc_init(uint16_t table[256]) {
     for (int b = 0; b < 256; b++) {
         uint32_t crc = (uint32_t)b << 8;
         for (int i = 0; i < 8; i++)
             crc = (crc & 0x8000) ? ((crc << 1) ^ 0x1021) : (crc << 1);
-        crc_table[b] = (uint16_t)crc;
+        table[b] = (uint16_t)crc;
     }
 }
 
-static uint16_t crc16(const uint8_t *p, int64_t n) {
+static uint16_t crc16(const uint16_t table[256], const uint8_t *p, int64_t n) {
     uint16_t crc = 0xFFFF;
     for (int64_t i = 0; i < n; i++)
-        crc = (uint16_t)((crc << 8) ^ crc_table[(crc >> 8) ^ p[i]]);
+        crc = (uint16_t)((crc << 8) ^ table[(crc >> 8) ^ p[i]]);
     return crc;
 }
 
@@ -273,9 +273,9 @@ static int payload_valid(int type, const uint8_t *p, int64_t n) {
 int64_t nh_decode_log(const uint8_t *data, int64_t n, int32_t *session, int32_t *neuron,
                       int64_t *tick, int64_t capacity, int64_t *hello_runs,
                       int64_t hello_capacity, nh_counters *c) {
-    static uint8_t body[NH_MAX_ENCODED];
-    static int crc_ready = 0;
-    if (!crc_ready) { crc_init(); crc_ready = 1; }
+    uint8_t body[NH_MAX_ENCODED];  /* reentrant: nothing static */
+    uint16_t crc_table[256];
+    crc_init(crc_table);
     memset(c, 0, sizeof *c);
     nh_session s = {0};
     s.expected_seq = -1;
@@ -307,7 +307,7 @@ int64_t nh_decode_log(const uint8_t *data, int64_t n, int32_t *session, int32_t 
             c->oversize_frames++; c->resyncs++; c->bytes_discarded += len; continue;
         }
         int64_t end = size - NH_CRC_SIZE;
-        if (crc16(body, end) != le16(body + end)) {
+        if (crc16(crc_table, body, end) != le16(body + end)) {
             c->crc_errors++; c->resyncs++; c->bytes_discarded += len; continue;
         }
         if ((body[0] >> 4) != NH_PROTOCOL_VERSION) {
