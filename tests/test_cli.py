@@ -21,6 +21,7 @@ def test_help_lists_the_subcommands(capsys):
         assert command in out
 
 
+@pytest.mark.slow
 def test_console_script_is_installed():
     exe = __import__("shutil").which(
         "neurohand", path=str(__import__("pathlib").Path(sys.executable).parent)
@@ -132,6 +133,7 @@ def test_bench_firmware_json(capsys):
     assert "pystone" in result["esp32_estimate_method"]
 
 
+@pytest.mark.slow
 def test_instruction_counts_are_per_iteration(tmp_path):
     from neurohand import micropython_port
     from neurohand.bench import instructions

@@ -126,7 +126,7 @@ def test_spindle_arithmetic_stays_small(micropython_stub, period_us, corner):
     sink = _Sink()
     rng = random.Random(4)
     tick = 0
-    for k in range(400 if period_us < 100_000 else 60):
+    for k in range(400 if period_us < 100_000 else 12):  # 1 Hz: ~1000 spikes a sample
         # lengths from far past the clamps to either side, jumping: the largest velocities
         lengths = [rng.choice((-(2**20), -8192, 8192, 2**20, rng.randint(-9000, 9000)))
                    for _ in range(n)]  # fmt: skip

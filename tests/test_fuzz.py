@@ -109,6 +109,7 @@ def test_deletion(deletions):
     _accepted_spikes_were_sent(_decode_both(bytes(data)))
 
 
+@pytest.mark.slow
 @FUZZ
 @given(st.integers(1, len(FRAME_ENDS) - 1), st.data())
 def test_damage_inside_one_frame_loses_only_that_frame(k, data):

@@ -20,6 +20,7 @@ SETTINGS = settings(max_examples=30, deadline=None, derandomize=True,
                     suppress_health_check=[HealthCheck.too_slow,
                                            HealthCheck.function_scoped_fixture])  # fmt: skip
 PEAK_RSS_LIMIT_GB = 6.0
+pytestmark = pytest.mark.slow
 
 
 @pytest.fixture(scope="module")

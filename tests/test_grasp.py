@@ -107,6 +107,7 @@ def test_trials_are_deterministic(specs):
     )
 
 
+@pytest.mark.slow
 def test_simulate_grasp_command_and_dataset_info(tmp_path, capsys):
     from neurohand.cli import main
 

@@ -11,6 +11,7 @@ import pytest
 from hil_sim.run import run_hil
 from neurohand.cli import main
 
+pytestmark = [pytest.mark.slow, pytest.mark.hil]
 FAULTS = "ber=1e-4,drop=1e-3,reset_at=6,nack_sensor=3"
 
 

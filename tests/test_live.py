@@ -241,6 +241,8 @@ def _small_model(tmp_path_factory):
     return model
 
 
+@pytest.mark.slow
+@pytest.mark.live
 def test_run_sim_classifies_a_live_grasp(tmp_path_factory, capsys):
     model = _small_model(tmp_path_factory)
     capsys.readouterr()
@@ -272,6 +274,8 @@ def test_run_mistakes_are_one_clear_line(argv, message, capsys):
     assert message in err and "Traceback" not in err
 
 
+@pytest.mark.slow
+@pytest.mark.live
 def test_record_keeps_a_loadable_dataset_when_killed(tmp_path):
     import signal
     import subprocess
@@ -314,6 +318,8 @@ def test_record_rejects_a_bad_label(tmp_path, capsys):
     assert "OBJECT:POSE" in capsys.readouterr().err
 
 
+@pytest.mark.slow
+@pytest.mark.live
 def test_run_sim_survives_line_errors_a_reset_and_an_unplugged_sensor(tmp_path_factory, capsys):
     model = _small_model(tmp_path_factory)
     capsys.readouterr()
@@ -331,6 +337,8 @@ def test_run_sim_survives_line_errors_a_reset_and_an_unplugged_sensor(tmp_path_f
     assert status["optoforce"]["received"] > 2000  # the other sources went on
 
 
+@pytest.mark.slow
+@pytest.mark.live
 def test_demo_end_to_end_small(tmp_path, capsys):
     out = tmp_path / "demo"
     assert main(["demo", "--out", str(out), "--train-per-pose", "2", "--sessions", "1",
@@ -516,6 +524,8 @@ def _lag_s(t, y, hand_t, hand_y, run_s):
     return lags[int(np.argmax(score))]
 
 
+@pytest.mark.slow
+@pytest.mark.live
 def test_sim_link_plays_every_stream_on_the_hands_timeline():
     """The fingertip DAQ, the skin and the firmware's stretch show the hand's schedule at
     the same time (the link's origin), even when the stretch trace is slow to build."""

@@ -219,6 +219,7 @@ def test_determinism():
     assert other.streams["skin"].values.tobytes() != a.streams["skin"].values.tobytes()
 
 
+@pytest.mark.slow
 def test_cli(tmp_path, capsys):
     from neurohand.cli import main
 
@@ -231,6 +232,7 @@ def test_cli(tmp_path, capsys):
     assert ds.load(7).streams["skin"].values.shape[1] == 8
 
 
+@pytest.mark.slow
 def test_material_user_mistakes_are_one_clear_line(tmp_path, capsys):
     """Too few trials for the 70/30 splits, and skin streams without samples."""
     from neurohand.cli import main

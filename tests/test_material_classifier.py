@@ -84,6 +84,7 @@ def material_dataset(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_material_command_json_and_plot(material_dataset, tmp_path, capsys):
     out_json, out_png = tmp_path / "m.json", tmp_path / "m.png"
     assert main(["material", "--data", str(material_dataset), "--json", str(out_json),

@@ -215,6 +215,7 @@ def test_clock_alignment_ignores_pings_that_do_not_fit(wild_us):
     assert alignment.drift_ppm == pytest.approx(ppm, abs=50)
 
 
+@pytest.mark.slow
 def test_receive_command_reports_and_records(link, tmp_path, capsys):
     """`neurohand receive` against a board that answers the handshake and streams 1 s of
     windows: JSON lines per second, a summary, and a byte log that decodes."""
@@ -262,6 +263,7 @@ def test_receive_on_a_missing_port_is_one_clear_line(capsys):
     assert "cannot open /dev/neurohand-no-such-port" in err and err.count("\n") == 1
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("signal_name", ["SIGTERM", "SIGKILL"])
 def test_a_killed_capture_keeps_every_byte_it_read(link, tmp_path, signal_name):
     """`neurohand receive --record` in its own process, fed 24,000 bytes of frames on a

@@ -446,6 +446,7 @@ def test_nir_export_with_delays_and_file(tmp_path):
     np.testing.assert_allclose(back.nodes["fc0"].weight, net.blocks[0].synapse.weight.detach())
 
 
+@pytest.mark.slow
 def test_train_export_and_evaluate_commands(grasps, tmp_path, capsys):
     model = tmp_path / "snn.pt"
     assert main(["train", "--data", str(grasps), "--model", "snn", "--task", "object",
@@ -475,6 +476,7 @@ def test_train_export_and_evaluate_commands(grasps, tmp_path, capsys):
     assert (tmp_path / "report" / "eval-training-curves.png").exists()
 
 
+@pytest.mark.slow
 def test_train_in_lava_dl_arithmetic(grasps, tmp_path, capsys):
     """--lava-dl: integer neurons and 8-bit weights in the model file, trained (the weights
     move off their initial values) and reloaded to the same predictions."""
