@@ -67,6 +67,13 @@ class ScriptedBoard:
         os.close(self.master)
         os.unlink(self.link)
 
+    def handshake(self):
+        """Answer the receiver's handshake: it asks for a HELLO; once it has one, it sends
+        START."""
+        assert _wait(lambda: CMD_HELLO in self.read_commands())
+        self.sender.send_hello(self.hello)
+        assert _wait(lambda: CMD_START in self.read_commands())
+
 
 def _wait(predicate, timeout=5.0):
     end = time.monotonic() + timeout
@@ -87,10 +94,7 @@ def test_handshake_spikes_reset_and_unplug(link):
     batches = []
     receiver = Receiver(link, on_batch=batches.append).start()
     try:
-        # Handshake: the receiver asks for a HELLO; once it has one, it sends START.
-        assert _wait(lambda: CMD_HELLO in board.read_commands())
-        board.sender.send_hello(board.hello)
-        assert _wait(lambda: CMD_START in board.read_commands())
+        board.handshake()
         board.send_windows(0, 5)
         assert _wait(lambda: len(batches) == 5)
         assert [b.neuron.tolist() for b in batches] == [[0, 1]] * 5
@@ -134,9 +138,7 @@ def test_a_reset_whose_hello_was_lost_is_asked_for_at_once(link):
     batches = []
     receiver = Receiver(link, on_batch=batches.append).start()
     try:
-        assert _wait(lambda: CMD_HELLO in board.read_commands())
-        board.sender.send_hello(board.hello)
-        assert _wait(lambda: CMD_START in board.read_commands())
+        board.handshake()
         board.send_windows(100, 5)
         assert _wait(lambda: len(batches) == 5)
         board.commands.clear()

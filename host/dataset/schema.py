@@ -57,33 +57,16 @@ def _problem(value, schema, where):
     if isinstance(schema, Fields):
         if not isinstance(value, dict):
             return "%s must be an object, not %s" % (where, _shown(value))
-        for key, field in schema.items():
-            optional = isinstance(field, Optional)
-            if key not in value:
-                if optional:
-                    continue
-                return "%s.%s is missing" % (where, key)
-            problem = _problem(value[key], field.schema if optional else field, where + "." + key)
-            if problem is not None:
-                return problem
-        return None
+        return _first(_field(value, key, field, where) for key, field in schema.items())
     if isinstance(schema, list):
         if not isinstance(value, list):
             return "%s must be a list, not %s" % (where, _shown(value))
-        for i, item in enumerate(value):
-            problem = _problem(item, schema[0], "%s[%d]" % (where, i))
-            if problem is not None:
-                return problem
-        return None
+        return _first(_problem(v, schema[0], "%s[%d]" % (where, i)) for i, v in enumerate(value))
     if isinstance(schema, dict):
         if not isinstance(value, dict):
             return "%s must be an object, not %s" % (where, _shown(value))
         ((_, item),) = schema.items()
-        for key, v in value.items():
-            problem = _problem(v, item, "%s.%s" % (where, key))
-            if problem is not None:
-                return problem
-        return None
+        return _first(_problem(v, item, "%s.%s" % (where, k)) for k, v in value.items())
     if schema is None:
         return None if value is None else "%s must be null" % where
     if schema is float:
@@ -93,6 +76,18 @@ def _problem(value, schema, where):
     else:
         ok = isinstance(value, schema)
     return None if ok else "%s must be %s, not %s" % (where, _describe(schema), _shown(value))
+
+
+def _field(value, key, field, where):
+    optional = isinstance(field, Optional)
+    if key not in value:
+        return None if optional else "%s.%s is missing" % (where, key)
+    return _problem(value[key], field.schema if optional else field, where + "." + key)
+
+
+def _first(problems):
+    """The first problem of a lazy sequence of them (None when there is none)."""
+    return next((p for p in problems if p is not None), None)
 
 
 def _describe(schema):
