@@ -319,6 +319,7 @@ class Device:
         self._step_last_us = self.step_peak_us
         self.step_peak_us = 0
 
+    @micropython.native
     def _spikes(self, period):
         if not self.streaming:
             return
