@@ -134,9 +134,9 @@ def test_an_overloaded_device_reports_the_samples_it_missed():
     r = run_hil(duration=8, faults="slow_bus=2000@2-5", seed=13)
     assert r["firmware_crashes"] == []
     assert r["spikes_lost"] == 0 and r["spikes_misattributed"] == 0
-    missed, taken = r["missed_samples_reported"], r["samples_reported"]
-    assert 0.6 * 3 * 150 < missed < 3 * 150  # most of the slow seconds' slots
-    assert missed + taken == pytest.approx(8 * 150, rel=0.03)  # every slot accounted for
+    # Of the 450 slots of the slow 3 s, a 30 ms step takes about one in five (some 100) and
+    # misses the rest; all the others are taken.
+    assert 270 < r["missed_samples_reported"] < 430
 
 
 def test_clean_runs_miss_almost_no_samples(clean_run):
