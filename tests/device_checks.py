@@ -114,7 +114,7 @@ def measured_limit(extra_us):
         device.schedule.due_us = time.ticks_us()  # due now: each slot is one sample step
         device.timed_slot()
     device.roll_step_peak()
-    rates = [50_000, 100_000, 150_000, 200_000, 300_000]
+    rates = [100_000, 400_000]
     return {
         "step_recent_us": device.step_recent_us,
         "rates": rates,

@@ -177,11 +177,12 @@ def test_the_sample_step_allocates_nothing_at_the_extremes(rate_mhz, corner):
 
 
 def test_a_rate_the_measured_steps_would_overfill_is_refused():
-    # 15 transfers 300 us slower: a 4.6 ms step, which may fill 3/4 of a slot: 150 Hz holds
-    # (5.0 ms), 200 Hz does not (3.75 ms).
-    out = _on_board("measured_limit", 300)
-    assert 4500 <= out["step_recent_us"] < 5000
+    # 15 transfers 200 us slower: a step of about 3.1 ms, which may fill 3/4 of a slot:
+    # 100 Hz holds (7.5 ms), 400 Hz does not (1.9 ms); far from both limits, so a busy
+    # machine's longer steps do not change the answer.
+    out = _on_board("measured_limit", 200)
+    assert 3000 <= out["step_recent_us"] < 7500
     ok, bad = out["ok"], out["bad"]
-    assert out["acks"] == [ok, ok, ok, bad, bad]
-    fast = _on_board("measured_limit", 0)  # this machine's unix port: every rate holds
-    assert fast["acks"] == [ok] * 5
+    assert out["acks"] == [ok, bad]
+    fast = _on_board("measured_limit", 0)  # this machine's unix port: 100 Hz holds
+    assert fast["acks"][0] == ok

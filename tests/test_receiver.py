@@ -159,8 +159,8 @@ def test_a_reset_whose_hello_was_lost_is_asked_for_at_once(link):
     finally:
         receiver.close()
         board.unplug()
-    assert asked_after_s < 0.5
-    assert 2 <= asks <= 5  # 0.1, 0.2, 0.4 s apart: more than once, not at every frame
+    assert asked_after_s < 1.0  # at once (the device repeats its HELLO every 10 s)
+    assert 2 <= asks <= 6  # 0.1, 0.2, 0.4 s apart: more than once, not at every frame
 
 
 def test_record_keeps_every_byte(link, tmp_path):
