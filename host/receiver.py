@@ -35,6 +35,8 @@ from .clock import ClockAlignment
 from .serial_link import Delivery, ReaderThread, StreamProtocol
 
 DEFAULT_BAUD = 921600
+HELLO_BACKOFF_FIRST_S = 0.1  # asking again for a lost session: at once, then doubling
+HELLO_BACKOFF_MAX_S = 2.0
 
 
 @dataclass
@@ -106,6 +108,8 @@ class Receiver:
         self._lost = threading.Event()
         self._start_needed = threading.Event()
         self._hello_since_connect = threading.Event()  # handshake done on this connection
+        self._hello_retry_at = 0.0
+        self._hello_backoff_s = HELLO_BACKOFF_FIRST_S
         self._keeper = None
         self._command_seq = 0
         self._pings = {}  # token -> host send time
@@ -157,6 +161,7 @@ class Receiver:
     def _keep_alive(self):
         next_ping = 0.0
         next_hello = 0.0
+        unplaced_seen = 0
         while not self._stop.is_set():
             if self._thread is None:
                 try:
@@ -180,6 +185,15 @@ class Receiver:
             if not self._hello_since_connect.is_set() and now >= next_hello:
                 self.command(CMD_HELLO)
                 next_hello = now + 0.5
+            # Spikes it cannot place (a reset whose HELLO was lost, or no HELLO yet): ask
+            # for the session at once, then with a doubling back-off, not only the device's
+            # own repeat ten seconds later.
+            unplaced = self._decoder.spike_frames_without_session
+            if unplaced != unplaced_seen and now >= self._hello_retry_at:
+                unplaced_seen = unplaced
+                self.command(CMD_HELLO)
+                self._hello_retry_at = now + self._hello_backoff_s
+                self._hello_backoff_s = min(2 * self._hello_backoff_s, HELLO_BACKOFF_MAX_S)
             if self.hello is not None and now >= next_ping:
                 self.ping()
                 next_ping = now + self.ping_interval_s
@@ -230,6 +244,7 @@ class Receiver:
 
     def on_hello(self, hello, new_session):
         self._hello_since_connect.set()
+        self._hello_backoff_s = HELLO_BACKOFF_FIRST_S
         if new_session:
             if self.hello is not None:
                 self.stats.resets += 1

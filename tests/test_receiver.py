@@ -129,6 +129,40 @@ def test_handshake_spikes_reset_and_unplug(link):
         board.unplug()
 
 
+def test_a_reset_whose_hello_was_lost_is_asked_for_at_once(link):
+    """The board resets and its HELLO is lost: the new session's windows restart from tick
+    0, which the receiver cannot place; it asks for a HELLO within a fraction of a second
+    (not the device's 10 s repeat), again with a back-off while none comes, and places the
+    session's spikes from the HELLO on."""
+    board = ScriptedBoard(link, session=0x1111)
+    batches = []
+    receiver = Receiver(link, on_batch=batches.append).start()
+    try:
+        board.handshake()
+        board.send_windows(100, 5)
+        assert _wait(lambda: len(batches) == 5)
+        board.commands.clear()
+        board.sender.seq = 0
+        board.hello.session = 0x2222  # reset; its HELLO never arrives
+        t0 = time.monotonic()
+        board.send_windows(0, 2)
+        assert _wait(lambda: CMD_HELLO in board.read_commands(), timeout=2.0)
+        asked_after_s = time.monotonic() - t0
+        for _ in range(6):  # still nothing it can place: it asks again, backing off
+            board.send_windows(2, 1)
+            time.sleep(0.1)
+        asks = board.read_commands().count(CMD_HELLO)
+        board.sender.send_hello(board.hello)
+        board.send_windows(10, 3)
+        assert _wait(lambda: {b.session_id for b in batches[-3:]} == {0x2222})
+        assert receiver.stats.resets == 1
+    finally:
+        receiver.close()
+        board.unplug()
+    assert asked_after_s < 1.0  # at once (the device repeats its HELLO every 10 s)
+    assert 2 <= asks <= 6  # 0.1, 0.2, 0.4 s apart: more than once, not at every frame
+
+
 def test_record_keeps_every_byte(link, tmp_path):
     board = ScriptedBoard(link, session=0x4444)
     log = tmp_path / "raw.log"
