@@ -1,9 +1,9 @@
 """neurohand bench ...: benchmarks that report ratios measured side by side in one run."""
 
-from ..bench import encoders, firmware, live, protocol, snn
+from ..bench import encoders, evaluation, firmware, live, protocol, snn
 from .common import CliError, print_json
 
-BENCHMARKS = (protocol, firmware, encoders, snn, live)
+BENCHMARKS = (protocol, firmware, encoders, snn, live, evaluation)
 
 
 def register(subparsers):

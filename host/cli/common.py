@@ -62,5 +62,7 @@ class LazyBar:
             self.bar.update(n)
 
     def close(self):
+        """Close it for good (a later update shows nothing)."""
         if self.bar is not None:
             self.bar.close()
+        self.bar, self.enabled = None, False

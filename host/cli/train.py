@@ -7,7 +7,7 @@ from tqdm import tqdm
 from ..dataset import DatasetError
 from ..encoders.trial import SENSOR_SETS
 from ..training import modelfile
-from ..training.data import TASKS, Source
+from ..training.data import DEFAULT_BIN_MS, TASKS, Source
 from ..training.estimator import (
     DEFAULT_BATCH_SIZE,
     DEFAULT_EPOCHS,
@@ -74,8 +74,8 @@ def add_training_arguments(p):
     p.add_argument(
         "--device",
         choices=("cpu", "cuda", "auto"),
-        default="cpu",
-        help="where to train (auto: a GPU if torch sees one)",
+        default="auto",
+        help="where to train: auto (the default) takes a GPU where torch sees one",
     )
     p.add_argument("--no-progress", action="store_true")
 
@@ -98,8 +98,9 @@ def check_training_arguments(args):
         check_bin_ms(args.bin_ms)
 
 
-def open_source(args, progress):
-    bar = LazyBar(progress, desc="encoding", unit="trial", leave=False)
+def open_source(args, progress, bar=None):
+    """The Source of --data; bar: the LazyBar of its encoding (one that vanishes when done)."""
+    bar = bar or LazyBar(progress, desc="encoding", unit="trial", leave=False)
     try:
         return Source(args.data, progress=bar.update)
     except DatasetError as error:
@@ -124,9 +125,6 @@ def register(subparsers):
     p.add_argument("--out", required=True, metavar="MODEL", help="the model file to write")
     p.add_argument("--json", action="store_true", help="print a JSON summary")
     p.set_defaults(func=run)
-
-
-DEFAULT_BIN_MS = 40.0
 
 
 def run(args):

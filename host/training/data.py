@@ -36,6 +36,7 @@ from ..encoders import by_kind
 from ..encoders.trial import is_this_hand
 
 TASKS = {"object": "object", "object-pose": "object_pose"}
+DEFAULT_BIN_MS = 40.0  # the SNN's time step on a dataset folder (the paper's network)
 
 
 @dataclass

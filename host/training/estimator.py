@@ -98,7 +98,8 @@ class Classifier:
         self.network_ = networks.build(self.model, n_inputs, self.n_classes_, self.settings_)
         if self.model == "snn" and self.settings_.get("input_gain"):
             self.network_.set_input_gain(input_gains(X_train))
-        self.network_.to(self._torch_device())
+        self.device_ = str(self._torch_device())
+        self.network_.to(self.device_)
         optimizer = torch.optim.Adam(self.network_.parameters(), lr=rate)
         scheduler = torch.optim.lr_scheduler.LambdaLR(optimizer, self._rate_factor)
         train_t = torch.from_numpy(self._prepare(X_train))

@@ -7,16 +7,18 @@ shares, so the models are compared on the same test trials. Each run trains from
 (estimator.Classifier, seed + r) with early stopping on a validation part of its training
 split, and is tested once on the test split. std is the population standard deviation over
 the repeats (numpy's default), as a fraction like the paper's.
+
+Runs are independent: where they train (engines.py) and whether an earlier, interrupted
+evaluation already finished some (runstore.py) does not change any result.
 """
 
 import time
 
 import numpy as np
-from sklearn.metrics import confusion_matrix
 from sklearn.model_selection import train_test_split
 
-from .calibration import expected_calibration_error
-from .estimator import DEFAULT_PATIENCE, Classifier
+from .engines import Serial
+from .runs import Job
 
 # The paper's figures (Tables "Accuracy" and "Ablation Test Results"): (mean, std) fractions.
 PAPER_TABLE1 = {
@@ -60,37 +62,6 @@ def split(y, train_fraction, seed):
     return np.sort(train), np.sort(test)
 
 
-def run_one(source, model, task, sensors, train, test, seed, options, progress=None):
-    """Train one classifier on `train` and test it on `test`; a result dict."""
-    inputs = source.inputs(model, task, sensors, options.get("bin_ms"))
-    t0 = time.perf_counter()
-    classifier = Classifier(
-        model, epochs=options["epochs"], learning_rate=options.get("learning_rate"),
-        batch_size=options.get("batch_size"),
-        patience=options.get("patience", DEFAULT_PATIENCE), seed=seed, progress=progress,
-        device=options.get("device", "cpu"), schedule=options.get("schedule", "cosine"),
-        settings=options.get("snn_settings") if model == "snn" else None,
-    )  # fmt: skip
-    classifier.fit(inputs.X[train], inputs.y[train], n_classes=len(inputs.classes))
-    proba = classifier.predict_proba(inputs.X[test])
-    predicted = proba.argmax(axis=1)
-    seconds = time.perf_counter() - t0
-    truth = inputs.y[test]
-    confidence = proba[np.arange(len(truth)), predicted]
-    return {
-        "model": model, "task": task, "sensors": sensors, "seed": seed,
-        "accuracy": float((predicted == truth).mean()),
-        "calibration_error": expected_calibration_error(confidence, predicted == truth),
-        "temperature": classifier.temperature_,
-        "seconds": seconds, "epochs_run": len(classifier.history_),
-        "best_epoch": classifier.best_epoch_, "n_train": len(train), "n_test": len(test),
-        "n_inputs": classifier.n_inputs_, "input": inputs.spec,
-        "confusion": confusion_matrix(truth, predicted,
-                                      labels=np.arange(len(inputs.classes))).tolist(),
-        "classes": inputs.classes, "history": classifier.history_,
-    }  # fmt: skip
-
-
 def summarize(values):
     values = np.asarray(values, dtype=np.float64)
     return {"mean": float(values.mean()), "std": float(values.std()), "values": values.tolist()}
@@ -121,25 +92,58 @@ def tables(runs):
     return table1, table2
 
 
-def evaluate(source, models, tasks, ablation=False, repeats=5, train_fraction=0.7, seed=0,
-             options=None, on_run=None, on_epoch=None):  # fmt: skip
-    """Every run of plan() for each repeat; returns the results dict (JSON-ready).
-    on_run(index, total, result) after each run; on_epoch(record) after each epoch."""
-    options = dict(options or {})
-    t0 = time.perf_counter()
-    runs = plan(models, tasks, ablation)
-    labels = {task: source.labels(task)[0] for task in {t for _, t, _ in runs}}
-    results, total = [], repeats * len(runs)
+def jobs(labels, runs, repeats, train_fraction, seed, options):
+    """The Jobs of every run of `runs` (plan()) in each repeat; labels: {task: y}."""
+    out = []
     for repeat in range(repeats):
         splits = {task: split(y, train_fraction, seed + repeat) for task, y in labels.items()}
         for model, task, sensors in runs:
             train, test = splits[task]
-            result = run_one(source, model, task, sensors, train, test, seed + repeat,
-                             options, on_epoch)  # fmt: skip
-            result["repeat"] = repeat
-            results.append(result)
-            if on_run is not None:
-                on_run(len(results), total, result)
+            out.append(Job(model, task, sensors, repeat, seed + repeat, train, test, options))
+    return out
+
+
+def evaluate(source, models, tasks, ablation=False, repeats=5, train_fraction=0.7, seed=0,
+             options=None, engine=None, store=None, on_run=None, on_start=None):  # fmt: skip
+    """Every run of plan() for each repeat; returns the results dict (JSON-ready).
+
+    engine (engines.py; None: Serial) trains the runs; store (runstore.RunStore, opened)
+    keeps each finished run as it ends and gives back those an earlier, interrupted
+    evaluation finished, which are not trained again. on_run(result, counts) after each run,
+    on_start(job, counts) as one begins (or is submitted); counts: {"done", "running",
+    "total", "reused"}.
+    """
+    options = dict(options or {})
+    engine = engine or Serial()
+    t0 = time.perf_counter()
+    runs = plan(models, tasks, ablation)
+    labels = {task: source.labels(task)[0] for task in {t for _, t, _ in runs}}
+    planned = jobs(labels, runs, repeats, train_fraction, seed, options)
+    finished = store.done([job.name for job in planned]) if store is not None else {}
+    todo = [job for job in planned if job.name not in finished]
+    counts = {"done": len(finished), "running": 0, "total": len(planned),
+              "reused": len(finished)}  # fmt: skip
+
+    def started(kind, job):
+        counts["running"] += 1
+        if on_start is not None:
+            on_start(job, counts)
+
+    def inputs_of(key):
+        kind, task, sensors = key
+        return source.inputs("snn" if kind == "spikes" else "raw", task, sensors,
+                             options.get("bin_ms"))  # fmt: skip
+
+    scratch = store.folder / "inputs" if store is not None else None
+    for job, result in engine.run(todo, inputs_of, started, scratch):
+        if store is not None:
+            store.save(job.name, result)
+        finished[job.name] = result
+        counts["done"] += 1
+        counts["running"] -= 1
+        if on_run is not None:
+            on_run(result, counts)
+    results = [finished[job.name] for job in planned]
     table1, table2 = tables(results)
     return {
         "settings": dict(
@@ -150,9 +154,11 @@ def evaluate(source, models, tasks, ablation=False, repeats=5, train_fraction=0.
             models=list(models),
             tasks=list(tasks),
             ablation=bool(ablation),
+            **engine.describe(),
         ),
         "table1": table1,
         "table2": table2,
         "runs": results,
+        "reused_runs": counts["reused"],
         "wall_time_s": time.perf_counter() - t0,
     }

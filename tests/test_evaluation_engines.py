@@ -1,0 +1,222 @@
+"""Evaluations that survive interruption and train anywhere: the resumable output folder
+(runstore.py), worker processes and Ray tasks (engines.py), each giving the results a serial
+evaluation gives, and the GPU paths (skipped without a GPU)."""
+
+import json
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+import torch
+
+from neurohand.cli import main
+from neurohand.training import engines
+from neurohand.training.data import Inputs, Source
+from neurohand.training.estimator import Classifier
+from neurohand.training.evaluate import evaluate
+from neurohand.training.runs import Job, comparable
+from neurohand.training.runstore import RunStore, StoreError
+
+# A small evaluation: 3 models x 2 tasks x 2 repeats, a few seconds a run.
+SMOKE = ["--models", "snn,lstm,transformer", "--tasks", "object,object-pose", "--repeats", "2",
+         "--epochs", "3", "--no-progress"]  # fmt: skip
+OPTIONS = ("epochs", "learning_rate", "batch_size", "patience", "bin_ms", "schedule",
+           "snn_settings", "device")  # fmt: skip
+CLI = "import sys; from neurohand.cli import main; sys.exit(main())"
+
+
+@pytest.fixture(scope="module")
+def grasps(tmp_path_factory):
+    out = tmp_path_factory.mktemp("data") / "grasps"
+    assert main(["simulate", "grasp", "--out", str(out), "--objects", "mug,banana",
+                 "--trials-per-pose", "4", "--no-progress"]) == 0  # fmt: skip
+    return out
+
+
+@pytest.fixture(scope="module")
+def serial(grasps, tmp_path_factory):
+    """The uninterrupted serial evaluation, one thread per run."""
+    out = tmp_path_factory.mktemp("serial")
+    assert main(["evaluate", "--data", str(grasps), "--out", str(out), "--threads", "1"]
+                + SMOKE) == 0  # fmt: skip
+    return json.loads((out / "results.json").read_text())
+
+
+def _same_runs(a, b):
+    assert [comparable(r) for r in a["runs"]] == [comparable(r) for r in b["runs"]]
+    assert a["table1"].keys() == b["table1"].keys()
+
+
+@pytest.mark.slow
+def test_killed_evaluation_resumes_to_the_uninterrupted_results(grasps, serial, tmp_path):
+    """SIGKILL mid-way, then the same command with two workers: the finished runs are
+    reused, the rest trained, and every result equals the serial run's."""
+    out = tmp_path / "eval"
+    argv = ["evaluate", "--data", str(grasps), "--out", str(out), "--threads", "1"] + SMOKE
+    proc = subprocess.Popen([sys.executable, "-c", CLI] + argv, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)  # fmt: skip
+    deadline = time.monotonic() + 120
+    while len(list((out / "runs").glob("*.json"))) < 3 and proc.poll() is None:
+        assert time.monotonic() < deadline
+        time.sleep(0.1)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    kept = len(list((out / "runs").glob("*.json")))
+    assert 3 <= kept < 12 and not (out / "results.json").exists()
+    assert main(argv + ["--workers", "2"]) == 0
+    resumed = json.loads((out / "results.json").read_text())
+    assert resumed["reused_runs"] == kept and resumed["settings"]["workers"] == 2
+    _same_runs(resumed, serial)
+    assert not (out / "inputs").exists()  # the workers' input files are gone
+
+
+@pytest.mark.slow
+def test_a_killed_parent_takes_its_workers_with_it(grasps, tmp_path):
+    out = tmp_path / "eval"
+    argv = ["evaluate", "--data", str(grasps), "--out", str(out), "--workers", "2"] + SMOKE
+    proc = subprocess.Popen([sys.executable, "-c", CLI] + argv, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)  # fmt: skip
+    deadline = time.monotonic() + 120
+    while not list((out / "runs").glob("*.json")) and proc.poll() is None:
+        assert time.monotonic() < deadline
+        time.sleep(0.1)
+    children = _children(proc.pid)
+    assert children  # the two workers (and multiprocessing's resource tracker)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    deadline = time.monotonic() + 10
+    while any(_alive(pid) for pid in children) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not [pid for pid in children if _alive(pid)]
+
+
+def _children(pid):
+    with open("/proc/%d/task/%d/children" % (pid, pid)) as f:
+        return [int(x) for x in f.read().split()]
+
+
+def _alive(pid):
+    try:
+        with open("/proc/%d/stat" % pid) as f:
+            return f.read().split(")")[-1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
+
+
+@pytest.mark.slow
+def test_ray_tasks_give_the_serial_results(grasps, serial):
+    ray = pytest.importorskip("ray")
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        options = {k: serial["settings"][k] for k in OPTIONS}
+        results = evaluate(Source(grasps), ["snn", "lstm", "transformer"],
+                           ["object", "object-pose"], repeats=2, options=options,
+                           engine=engines.Ray("auto", threads=1))  # fmt: skip
+    finally:
+        ray.shutdown()
+    assert results["settings"]["engine"] == "ray"
+    _same_runs(results, serial)
+
+
+@pytest.mark.parametrize("address, message", [
+    ("127.0.0.1:1", "cannot reach the Ray cluster at 127.0.0.1:1"),
+    ("nowhere", "--ray takes auto, local or HOST:PORT"),
+])  # fmt: skip
+def test_ray_missing_or_unreachable_is_one_clear_line(grasps, address, message, capsys):
+    """At once (Ray itself would retry for minutes), before the data are encoded."""
+    argv = ["evaluate", "--data", str(grasps), "--ray", address, "--no-progress"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert message in err or "pip install 'neurohand[cluster]'" in err
+    assert "Traceback" not in err
+
+
+def test_a_changed_configuration_is_refused_not_mixed_in(tmp_path):
+    RunStore(tmp_path, {"epochs": 12, "data_sha256": "ab"}).open().save("snn_x", {"a": 1})
+    with pytest.raises(StoreError, match="epochs: 12 there, 3 now"):
+        RunStore(tmp_path, {"epochs": 3, "data_sha256": "ab"}).open()
+    with pytest.raises(StoreError, match="data_sha256"):
+        RunStore(tmp_path, {"epochs": 12, "data_sha256": "cd"}).open()
+    store = RunStore(tmp_path, {"epochs": 12, "data_sha256": "ab"}).open()
+    assert store.done(["snn_x", "snn_y"]) == {"snn_x": {"a": 1}}
+    (tmp_path / "runs" / "snn_y.json").write_text('{"trunc')
+    with pytest.raises(StoreError, match="snn_y.json is not a run's result"):
+        store.done(["snn_x", "snn_y"])
+    (tmp_path / "evaluation.json").write_text("[")
+    with pytest.raises(StoreError, match="not an evaluation's header"):
+        store.open()
+
+
+def test_a_changed_dataset_is_refused_on_the_command_line(grasps, tmp_path, capsys):
+    data = tmp_path / "data"
+    data.mkdir()
+    for f in grasps.iterdir():
+        (data / f.name).write_bytes(f.read_bytes())
+    argv = ["evaluate", "--data", str(data), "--out", str(tmp_path / "eval"), "--models",
+            "snn", "--tasks", "object", "--repeats", "1", "--epochs", "1",
+            "--no-progress"]  # fmt: skip
+    assert main(argv) == 0
+    manifest = json.loads((data / "manifest.json").read_text())
+    manifest["name"] = "renamed"  # any change to the data's bytes counts
+    (data / "manifest.json").write_text(json.dumps(manifest))
+    capsys.readouterr()
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "another configuration (data_sha256:" in err and "Traceback" not in err
+
+
+def test_a_failed_run_in_a_worker_is_reported_with_its_name():
+    X = np.full((20, 3, 8), np.nan, dtype=np.float32)
+    y = np.arange(20) % 2
+    inputs = Inputs(X, y, ["a", "b"], ["c0", "c1", "c2"], {"input": "spikes"})
+    job = Job("lstm", "object", "all", 0, 0, np.arange(14), np.arange(14, 20),
+              {"epochs": 1, "device": "cpu"})  # fmt: skip
+    runs = engines.Processes(2, threads=1).run([job], lambda key: inputs)
+    with pytest.raises(engines.RunError, match="lstm_object_all_r0: ValueError: training "
+                                               "diverged"):  # fmt: skip
+        list(runs)
+
+
+def test_threads_are_shared_out_among_the_workers():
+    cpus = engines.available_cpus()
+    assert engines.Processes(2).threads == max(1, cpus // 2)
+    assert engines.Processes(cpus * 4).threads == 1
+    assert engines.Processes(2, threads=3).threads == 3
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--workers", "0"], "--workers and --threads must be >= 1"),
+    (["--threads", "0"], "--workers and --threads must be >= 1"),
+])  # fmt: skip
+def test_engine_mistakes_are_one_clear_line(argv, message, capsys):
+    assert main(["evaluate", "--data", "/nonexistent"] + argv) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err
+
+
+def test_auto_device_trains_where_torch_sees_a_gpu():
+    X = np.random.default_rng(0).poisson(1.0, (24, 4, 10)).astype(np.float32)
+    y = np.arange(24) % 2
+    clf = Classifier("snn", epochs=1, settings={"hidden": [8]}, device="auto").fit(X, y)
+    assert clf.device_ == ("cuda" if torch.cuda.is_available() else "cpu")
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA device")
+@pytest.mark.parametrize("model", ["snn", "lstm", "transformer"])
+def test_training_on_the_gpu_predicts_like_the_cpu(model):
+    rng = np.random.default_rng(0)
+    X = rng.poisson(1.0, (48, 6, 12)).astype(np.float32)
+    y = np.arange(48) % 3
+    X[y == 1, :2] += 3  # learnable
+    X[y == 2, 2:4] += 3
+    if model != "snn":
+        X = np.ascontiguousarray(X.transpose(0, 2, 1))
+    settings = {"hidden": [16]} if model == "snn" else None
+    gpu = Classifier(model, epochs=6, settings=settings, device="cuda").fit(X, y)
+    cpu = Classifier(model, epochs=6, settings=settings, device="cpu").fit(X, y)
+    assert gpu.device_.startswith("cuda") and next(gpu.network_.parameters()).is_cuda
+    assert abs(gpu.score(X, y) - cpu.score(X, y)) <= 0.1
+    assert gpu.predict_proba(X).shape == (48, 3)
