@@ -1,9 +1,9 @@
 """The 14 objects of the paper's grasp experiment, as the simulated hand feels them.
 
-Masses: YCB (Calli et al. 2015, as tabulated in dm_robotics; REFERENCE.md section 7).
-Sizes: REFERENCE's figures (chips can 75 x 250, coffee can 102 x 139, tomato soup can
-66 x 101, mustard bottle 50 x 85 x 175, sugar box 38 x 89 x 175, mug 80 x 82, tennis ball
-64.7, orange 73, foam brick 50 x 75 x 50 mm), which it marks unverified: YCB's own table
+Masses: YCB (Calli et al. 2015, as tabulated in dm_robotics; docs/references.md [ycb]).
+Sizes: figures gathered from public descriptions (chips can 75 x 250, coffee can
+102 x 139, tomato soup can 66 x 101, mustard bottle 50 x 85 x 175, sugar box 38 x 89 x 175,
+mug 80 x 82, tennis ball 64.7, orange 73, foam brick 50 x 75 x 50 mm), unverified: YCB's own table
 (Calli et al. 2015, Table 1) was not reachable from this workplace to check them, so they
 stand as leads. The others are estimates of the YCB objects (gelatin box 28 x 85 x 73 mm,
 banana about 190 mm long and 36 mm thick, pear about 60 mm wide and 100 mm tall, stacking
@@ -19,7 +19,7 @@ plastic fruit replicas and the banana 40 (thin hollow shells); the stacking cup 
 plastic wall). Friction against the silicone fingertip 0.6-0.9 (rubber on plastic/metal).
 
 Thermal contact factor: how much an object at room temperature cools a skin cell that rests
-on it, relative to a metal can (effusivity ratios, REFERENCE.md section 6): metal 1,
+on it, relative to a metal can (effusivity ratios, docs/references.md [incropera]): metal 1,
 plastic and fruit replicas 0.3, foam 0.08.
 
 Each pose gives, per finger, the width the finger closes on (mm; None: the finger misses

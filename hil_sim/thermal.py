@@ -23,7 +23,7 @@ checks (tests/test_material.py: the scheme against the erf solution of two semi-
 bodies, and its convergence when the step is halved).
 
 Two semi-infinite bodies in perfect contact take at once the contact temperature
-T_c = (e1 T1 + e2 T2) / (e1 + e2), e = sqrt(k rho c) the effusivity (REFERENCE.md section 6),
+T_c = (e1 T1 + e2 T2) / (e1 + e2), e = sqrt(k rho c) the effusivity ([incropera]),
 and inside body 2 T = T_c + (T2 - T_c) erf(x / 2 sqrt(alpha2 t)). The finite layers, the
 contact resistance and the plate below make the real column depart from that slowly.
 
@@ -32,7 +32,7 @@ Materials (k W/(m K), rho kg/m3, c J/(kg K); at room temperature):
             (USDA Wood Handbook, FPL-GTR-190, 2010, ch. 5), rho = 0.63 x 1.12 x 1000 = 706,
             k = G (0.1941 + 0.004064 M) + 0.01864 = 0.172 and c = 1650 at 25 C (ch. 4,
             eqs. 4-7 to 4-9): e = 447. Incropera's table A.3 (oak, cross grain: 545 kg/m3,
-            2385, 0.17) gives 470; REFERENCE's "oak about 380" is a drier, lighter oak.
+            2385, 0.17) gives 470; the "oak about 380" of other tables is a drier, lighter oak.
             Softwoods (e near 300) would put wood 1.5 C below PVC; oak is the one the
             paper's "wood and PVC are hard to tell apart" fits.
     iron    pure iron (Incropera table A.1, 300 K): 80.2, 7870, 447: e = 16,800
@@ -40,8 +40,8 @@ Materials (k W/(m K), rho kg/m3, c J/(kg K); at room temperature):
             1380-1410 kg/m3, 0.9-1.05 kJ/(kg K)): e = 462
     LDPE    0.33, 920, 2000 (handbooks: 0.30-0.35 W/(m K), 910-925 kg/m3, 1.9-2.3 kJ/(kg K)):
             e = 779
-The four effusivities agree with REFERENCE.md section 6 (oak 380, iron 16,000, PVC 450,
-LDPE 760-870) within the spread of the handbooks.
+The four effusivities agree with the handbook figures of docs/references.md (oak 380,
+iron 16,000, PVC 450, LDPE 760-870) within the spread of the handbooks.
 
 The skin cell (its construction is not published in enough detail; these are assumptions):
     cover   0.5 mm silicone elastomer (Sylgard 184-class PDMS: 0.27, 1030, 1460; e = 637)

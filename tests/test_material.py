@@ -18,7 +18,7 @@ EPS = 1e-9
 
 
 def test_effusivities_agree_with_the_reference():
-    """REFERENCE.md section 6: oak about 380 (Incropera's oak 470), iron about 16,000, PVC
+    """docs/references.md [incropera]: oak about 380 (Incropera's oak 470), iron about 16,000, PVC
     about 450, LDPE 760-870; wood and PVC meet a cell within well under a degree."""
     e = {name: m.effusivity for name, m in thermal.SAMPLE_MATERIALS.items()}
     assert 350 < e["wood"] < 480

@@ -49,7 +49,7 @@ def _frame_key(item):
 
 
 def test_config_command_is_the_reference_example():
-    # REFERENCE: 100 Hz, 15 Hz filter, no zero -> 170 0 50 3 10 4 0 0 237
+    # the drivers' example ([optoforce]): 100 Hz, 15 Hz filter, no zero -> 170 0 50 3 10 4 0 0 237
     command = of.build_config(of.SPEED_100_HZ, of.FILTER_15_HZ, of.ZERO_UNTARE)
     assert list(command) == [170, 0, 50, 3, 10, 4, 0, 0, 237]
     assert of.parse_config(command) == of.Config(10, 4, 0)

@@ -29,7 +29,7 @@ streaming core, csrc/hand.c, which runs the same operations on blocks of neurons
 at a time). Neurons start at rest (the stable fixed point for
 I = 0), so nothing fires before an input arrives.
 
-Parameters from the paper's Table (REFERENCE.md, section 1): SA a 0.02, b 0.2, c -65, d 8;
+Parameters from the paper's Table (docs/references.md [paper]): SA a 0.02, b 0.2, c -65, d 8;
 RA a 0.02, b 0.25, c -55, d 4; both v_peak 30 mV.
 """
 

@@ -1,6 +1,6 @@
 """The OptoForce / OnRobot OMD DAQ of the fingertip sensors, over USB-CDC serial.
 
-Wire format (REFERENCE.md section 2, from the public drivers). 8N1; the DAQ is USB CDC, the
+Wire format (from the public drivers, docs/references.md [optoforce]). 8N1; the DAQ is USB CDC, the
 drivers open it at 1,000,000 baud. Every multi-byte field is big-endian.
 
 Data frame, DAQ -> host:

@@ -1,6 +1,6 @@
 """The palm's robot-skin cells (TUM CellulARSkin family), through a host adapter.
 
-The cells' own wire format is not public (REFERENCE.md section 2), so the host reads a
+The cells' own wire format is not public (docs/references.md [skin]), so the host reads a
 documented adapter format, defined here and replaceable: one packet per cell update. The
 cells are event-driven (send-on-delta): a cell sends when one of its values changed by more
 than a threshold, and at least every so many ms, so packets of different cells arrive in

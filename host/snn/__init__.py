@@ -1,5 +1,5 @@
 """The spiking classifier of the paper: CUBA-LIF neurons trained with SLAYER's surrogate
-gradient, with lava-dl's semantics (REFERENCE.md section 4), in small pieces:
+gradient, with lava-dl's semantics (docs/references.md [lava-dl]), in small pieces:
 
     params.py     neuron and surrogate parameters (the paper's by default), the surrogate
     cuba.py       the neuron: equations, gradient chain, autograd Function, module

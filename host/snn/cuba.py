@@ -1,5 +1,5 @@
 """CUBA-LIF neurons with SLAYER's surrogate gradient, as lava-dl's slayer.neuron.cuba
-(REFERENCE.md section 4), in floating point (fixed.py has lava-dl's integer arithmetic).
+(docs/references.md [lava-dl]), in floating point (fixed.py has lava-dl's integer arithmetic).
 
 Shapes follow lava-dl: x and s are (batch, neurons, time). In memory the time axis is
 outermost within a sample (strides (T N, 1, N)): the neurons of one step are contiguous, as

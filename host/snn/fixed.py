@@ -1,6 +1,6 @@
 """lava-dl's fixed-point CUBA arithmetic (slayer's leaky-integrator dynamics), trainable.
 
-lava-dl 0.6.0 always computes the CUBA states in integers (REFERENCE.md section 4), in
+lava-dl 0.6.0 always computes the CUBA states in integers ([lava-dl] in docs/references.md), in
 training too:
 
     decays     D_u = round(4096 alpha_u), D_v = round(4096 alpha_v)   (half to even;

@@ -1,6 +1,6 @@
 """Parameters of the CUBA-LIF neurons and of SLAYER's surrogate gradient.
 
-Paper (Table "SNN Parameters"; REFERENCE.md section 1): threshold 1.25, current decay 0.25,
+Paper (Table "SNN Parameters"; docs/references.md [paper]): threshold 1.25, current decay 0.25,
 voltage decay 0.03, tau_grad 0.03, scale_grad 3 (the true / false rates of the loss are in
 loss.py). As in lava-dl, the decays are fractions lost per step (alpha = 1 - keep factor),
 and the surrogate's width and height follow from tau_grad and scale_grad:
