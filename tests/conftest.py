@@ -22,3 +22,14 @@ def run_micropython():
         return micropython_port.run_script(script, *args, extra_path=[TESTS, *extra_path])
 
     return run
+
+
+@pytest.fixture(scope="session")
+def grasps(tmp_path_factory):
+    """A small simulated dataset: 2 objects x 3 poses x 4 trials (tests must not change it)."""
+    from neurohand.cli import main
+
+    out = tmp_path_factory.mktemp("data") / "grasps"
+    assert main(["simulate", "grasp", "--out", str(out), "--objects", "mug,banana",
+                 "--trials-per-pose", "4", "--no-progress"]) == 0  # fmt: skip
+    return out

@@ -14,26 +14,15 @@ import torch
 
 from neurohand.cli import main
 from neurohand.training import engines
-from neurohand.training.data import Inputs, Source
+from neurohand.training.data import Inputs
 from neurohand.training.estimator import Classifier
-from neurohand.training.evaluate import evaluate
 from neurohand.training.runs import Job, comparable
 from neurohand.training.runstore import RunStore, StoreError
 
 # A small evaluation: 3 models x 2 tasks x 2 repeats, a few seconds a run.
 SMOKE = ["--models", "snn,lstm,transformer", "--tasks", "object,object-pose", "--repeats", "2",
          "--epochs", "3", "--no-progress"]  # fmt: skip
-OPTIONS = ("epochs", "learning_rate", "batch_size", "patience", "bin_ms", "schedule",
-           "snn_settings", "device")  # fmt: skip
 CLI = "import sys; from neurohand.cli import main; sys.exit(main())"
-
-
-@pytest.fixture(scope="module")
-def grasps(tmp_path_factory):
-    out = tmp_path_factory.mktemp("data") / "grasps"
-    assert main(["simulate", "grasp", "--out", str(out), "--objects", "mug,banana",
-                 "--trials-per-pose", "4", "--no-progress"]) == 0  # fmt: skip
-    return out
 
 
 @pytest.fixture(scope="module")
@@ -107,17 +96,19 @@ def _alive(pid):
 
 
 @pytest.mark.slow
-def test_ray_tasks_give_the_serial_results(grasps, serial):
+def test_ray_tasks_give_the_serial_results(grasps, serial, tmp_path):
+    """The command line's --ray path, on a Ray instance this test starts; its results stream
+    into the resumable folder."""
     ray = pytest.importorskip("ray")
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     try:
-        options = {k: serial["settings"][k] for k in OPTIONS}
-        results = evaluate(Source(grasps), ["snn", "lstm", "transformer"],
-                           ["object", "object-pose"], repeats=2, options=options,
-                           engine=engines.Ray("auto", threads=1))  # fmt: skip
+        out = tmp_path / "eval"
+        argv = ["evaluate", "--data", str(grasps), "--out", str(out), "--ray", "auto"]
+        assert main(argv + SMOKE) == 0
     finally:
         ray.shutdown()
-    assert results["settings"]["engine"] == "ray"
+    results = json.loads((out / "results.json").read_text())
+    assert results["settings"]["engine"] == "ray" and len(list(out.glob("runs/*.json"))) == 12
     _same_runs(results, serial)
 
 

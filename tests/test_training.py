@@ -24,15 +24,6 @@ TINY_SNN = {"hidden": [16, 16]}
 
 
 @pytest.fixture(scope="module")
-def grasps(tmp_path_factory):
-    """A small simulated dataset: 2 objects x 3 poses x 4 trials."""
-    out = tmp_path_factory.mktemp("data") / "grasps"
-    assert main(["simulate", "grasp", "--out", str(out), "--objects", "mug,banana",
-                 "--trials-per-pose", "4", "--no-progress"]) == 0  # fmt: skip
-    return out
-
-
-@pytest.fixture(scope="module")
 def tensor(grasps):
     return encode_dataset(open_dataset(grasps), bin_ms=20.0, workers=1)
 

@@ -67,6 +67,27 @@ def plot_curves(results, path):
     plt.close(fig)
 
 
+def _reused(results):
+    n = results.get("reused_runs", 0)
+    if not n:
+        return ""
+    return " (%d of the %d runs were finished by an earlier, interrupted invocation)" % (
+        n,
+        len(results["runs"]),
+    )
+
+
+def _where(settings):
+    threads = settings.get("threads_per_run")
+    each = "%d torch threads per run" % threads if threads else "torch's default threads"
+    engine = settings.get("engine", "serial")
+    if engine == "processes":
+        return "%d worker processes, %s" % (settings["workers"], each)
+    if engine == "ray":
+        return "Ray tasks (%s), %s" % (settings["address"], each)
+    return "one run at a time, %s" % each
+
+
 def write_report(results, path, data_description=""):
     """Write the Markdown report to `path` and its figures next to it; returns the paths of
     the figures."""
@@ -88,7 +109,8 @@ def write_report(results, path, data_description=""):
            s["repeats"], s["seed"], s["seed"] + s["repeats"] - 1, s["epochs"],
            s.get("patience")),
         "",
-        "Total wall time: %.1f min." % (results["wall_time_s"] / 60),
+        "Total wall time: %.1f min%s; %s." % (results["wall_time_s"] / 60,
+                                              _reused(results), _where(s)),
         "",
     ]  # fmt: skip
     if results["table1"]:
