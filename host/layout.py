@@ -111,3 +111,25 @@ class Layout:
 
     def neuron_names(self):
         return ["%s.%s" % (self.channels[n.channel].name, n.receptor) for n in self.neurons]
+
+
+# The neuron groups a classifier's inputs are chosen by (training --sensors, Table II of the
+# paper): "all" leaves the temperatures out, as the paper's object task does.
+SENSOR_SETS = {
+    "all": ("fingertip", "skin-force", "skin-accel", "proprio"),  # no temperature (paper)
+    "fingertip": ("fingertip",),
+    "skin-force": ("skin-force",),
+    "skin-accel": ("skin-accel",),
+    "proprio": ("proprio",),
+}
+
+
+def select(groups, sensors):
+    """Indices of the neurons of a sensor set (SENSOR_SETS key) in a list of group names."""
+    try:
+        wanted = SENSOR_SETS[sensors]
+    except KeyError:
+        raise ValueError(
+            "unknown sensor set %r (one of %s)" % (sensors, ", ".join(SENSOR_SETS))
+        ) from None
+    return [k for k, g in enumerate(groups) if g in wanted]

@@ -9,7 +9,7 @@ import torch
 
 from neurohand.cli import main
 from neurohand.dataset import DatasetError
-from neurohand.encoders.trial import bin_spikes
+from neurohand.dataset.spikes import bin_spikes
 from neurohand.live.binner import Binner
 from neurohand.live.decision import LiveClassifier
 from neurohand.live.segmenter import Segmenter, SegmenterParams
@@ -136,7 +136,8 @@ class _Lost:
 
 def _fingertip_model():
     """An untrained SNN over the fingertip neurons, as a model file would hold it."""
-    from neurohand.encoders.trial import input_neurons, select
+    from neurohand.encoders.trial import input_neurons
+    from neurohand.layout import select
 
     names, groups = input_neurons()
     channels = [names[k] for k in select(groups, "fingertip")]

@@ -11,8 +11,9 @@ import torch
 from neurohand.cli import main
 from neurohand.dataset import DatasetError, DatasetWriter, Stream, Trial, events, open_dataset
 from neurohand.dataset.kinds import stream_kinds
-from neurohand.dataset.spikes import encode_dataset, load_spikes, save_spikes
+from neurohand.dataset.spikes import load_spikes, save_spikes
 from neurohand.encoders import by_kind
+from neurohand.encoders.batch import encode_dataset
 from neurohand.encoders.trial import is_this_hand
 from neurohand.training.data import Source
 

@@ -12,8 +12,10 @@ import torch
 
 from neurohand.cli import main
 from neurohand.dataset import DatasetError, open_dataset
-from neurohand.dataset.spikes import SpikeTensor, encode_dataset, load_spikes, save_spikes
-from neurohand.encoders.trial import bin_spikes, input_neurons, select, trial_spikes
+from neurohand.dataset.spikes import SpikeTensor, bin_spikes, load_spikes, save_spikes
+from neurohand.encoders.batch import encode_dataset
+from neurohand.encoders.trial import input_neurons, trial_spikes
+from neurohand.layout import select
 from neurohand.snn import SpikingClassifier, Stepper, input_gains
 from neurohand.training import calibration, modelfile
 from neurohand.training.data import Source

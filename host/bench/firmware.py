@@ -32,10 +32,6 @@ import time
 import urllib.request
 from pathlib import Path
 
-import hil_sim
-from hil_sim.faults import FaultPlan
-from hil_sim.run import write_world
-
 from .. import micropython_port
 from ..firmware_bundle import FIRMWARE
 from . import instructions
@@ -43,7 +39,6 @@ from . import instructions
 NAME = "firmware"
 HELP = "cost of the firmware's sample step in the MicroPython unix port, and for an ESP32"
 
-TARGET = Path(hil_sim.__file__).resolve().parent / "target"
 _SCRIPT = Path(__file__).with_name("micropython_firmware.py")
 PYSTONE_RELEASE = "https://pypi.org/pypi/micropython-pystone-lowmem/json"  # 3.4.2-4
 PYSTONE_LOOPS = 50_000  # the default 500 take 2 ms here: too short to time
@@ -114,12 +109,19 @@ def run_on_board(script, *args, wrapper=()):
     """Run a MicroPython script on the simulated board in the unix port (the firmware, the
     board's machine module and this benchmark's script importable), under wrapper if given;
     returns the JSON of the last line it prints."""
+    # the simulated board is hil_sim's, which itself imports neurohand: imported here, when
+    # the benchmark runs, so that neurohand never needs hil_sim to import
+    import hil_sim
+    from hil_sim.faults import FaultPlan
+    from hil_sim.run import write_world
+
+    target = Path(hil_sim.__file__).resolve().parent / "target"
     with tempfile.TemporaryDirectory(prefix="neurohand-bench-") as tmp:
         work = Path(tmp)
         world = write_world(work, "/dev/null", FaultPlan(), 60, 1, 0, time.monotonic_ns() // 1000)
         proc = micropython_port.run_script(
             script, *args,
-            extra_path=[TARGET, FIRMWARE, work, _SCRIPT.parent],
+            extra_path=[target, FIRMWARE, work, _SCRIPT.parent],
             env={"HIL_WORLD": str(world), "HIL_BOOT": "0"}, cwd=work, wrapper=wrapper,
         )  # fmt: skip
     if proc.returncode != 0:

@@ -23,8 +23,8 @@ import numpy as np
 import torch
 
 from ..encoders.hand import HandEncoder
-from ..encoders.trial import input_neurons, select
-from ..layout import Layout
+from ..encoders.trial import input_neurons
+from ..layout import Layout, select
 from ..live.binner import Binner
 from ..live.decision import LiveClassifier
 from ..live.segmenter import Segmenter

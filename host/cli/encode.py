@@ -5,7 +5,8 @@ once; the same file format brings other event-based datasets in."""
 from tqdm import tqdm
 
 from ..dataset import DatasetError, open_dataset
-from ..dataset.spikes import describe, encode_dataset, save_spikes
+from ..dataset.spikes import describe, save_spikes
+from ..encoders.batch import encode_dataset
 from .common import CliError, check_bin_ms, output_path, print_json
 
 

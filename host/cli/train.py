@@ -5,7 +5,7 @@ best epoch (MODEL is rewritten atomically, so an interrupted run leaves the best
 from tqdm import tqdm
 
 from ..dataset import DatasetError
-from ..encoders.trial import SENSOR_SETS
+from ..layout import SENSOR_SETS
 from ..training import modelfile
 from ..training.data import DEFAULT_BIN_MS, TASKS, Source
 from ..training.estimator import (

@@ -24,8 +24,7 @@ Counts above 255 in one bin are clipped, as everywhere in the format.
 
 import numpy as np
 
-from ..encoders.trial import bin_index, bin_spikes
-from .spikes import SpikeTensor
+from .spikes import SpikeTensor, bin_index, bin_spikes
 from .trial import DatasetError
 
 

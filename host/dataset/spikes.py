@@ -2,6 +2,8 @@
 on. `neurohand encode` writes one from a dataset folder; other event-based tactile datasets
 can be brought in by writing the same file.
 
+encoders/batch.py encodes a dataset folder into one.
+
 A spike-tensor file is a NumPy .npz archive (read with allow_pickle=False) holding
 
     spikes          uint8 (samples, channels, bins): spike counts of each bin, zero after a
@@ -15,20 +17,21 @@ A spike-tensor file is a NumPy .npz archive (read with allow_pickle=False) holdi
 Groups name the sensor modality of each channel; this hand's are those of
 encoders/trial.py (fingertip, skin-force, skin-accel, skin-temp, proprio), which the
 --sensors choices of training select. Other groups are kept and are part of "all".
+
+Binning: the spikes of [k w, (k + 1) w) with w = bin_ms count in bin k (bin_index), a count
+rather than 0/1, so a neuron firing faster than 1 / w keeps its information; counts are
+clipped to 255 (uint8).
 """
 
 import json
 import os
 import zipfile
 import zlib
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..encoders import by_kind
-from ..encoders import trial as trial_encoding
-from ..encoders.hand import use_one_thread
+from ..layout import SENSOR_SETS, select
 from .archive import check_npz
 from .trial import DatasetError
 
@@ -60,19 +63,40 @@ class SpikeTensor:
 
     def channel_indices(self, sensors):
         """Channels of a sensor set: "all" (every group but the temperatures), one of
-        encoders.trial.SENSOR_SETS, or a group of this data (another hand's stream)."""
+        layout.SENSOR_SETS, or a group of this data (another hand's stream)."""
         if sensors == "all":
             return [k for k, g in enumerate(self.groups) if g not in EXCLUDED_FROM_ALL]
-        if sensors in self.groups and sensors not in trial_encoding.SENSOR_SETS:
+        if sensors in self.groups and sensors not in SENSOR_SETS:
             return [k for k, g in enumerate(self.groups) if g == sensors]
-        if sensors not in trial_encoding.SENSOR_SETS:
-            known = list(trial_encoding.SENSOR_SETS) + list(dict.fromkeys(self.groups))
+        if sensors not in SENSOR_SETS:
+            known = list(SENSOR_SETS) + list(dict.fromkeys(self.groups))
             raise DatasetError("unknown sensor set %r (this data has %s)"
                                % (sensors, ", ".join(dict.fromkeys(known))))  # fmt: skip
-        indices = trial_encoding.select(self.groups, sensors)
+        indices = select(self.groups, sensors)
         if not indices:
             raise DatasetError("no channels of sensor set %r in this data" % sensors)
         return indices
+
+
+BIN_EDGE = 1e-9  # tolerance of the division t / w at a bin edge, in bins
+
+
+def bin_index(time_s, bin_ms, t0_s=0.0):
+    """Bin of each time: floor((t - t0) / w); a time on an edge within float error (a 1 ms
+    step at 2.32 s, 2.32 / 0.04 = 57.999...) opens the next bin, as the step starting there
+    does. Offline binning and the live binner both use this."""
+    t = np.asarray(time_s, dtype=np.float64)
+    return np.floor((t - t0_s) * (1000.0 / bin_ms) + BIN_EDGE).astype(np.int64)
+
+
+def bin_spikes(neuron, time_s, n_neurons, n_bins, bin_ms):
+    """(n_neurons, n_bins) uint8 spike counts per bin (module docstring); spikes past the last
+    bin are dropped."""
+    k = bin_index(time_s, bin_ms)
+    keep = (k >= 0) & (k < n_bins)
+    index = np.asarray(neuron, dtype=np.int64)[keep] * n_bins + k[keep]
+    counts = np.bincount(index, minlength=n_neurons * n_bins)
+    return np.minimum(counts, 255).astype(np.uint8).reshape(n_neurons, n_bins)
 
 
 def save_spikes(path, tensor):
@@ -160,90 +184,6 @@ def load_spikes(path):
     free = {k: v for k, v in meta.items() if k not in known}
     return SpikeTensor(spikes, lengths.astype(np.int64), float(meta["bin_ms"]), channels,
                        groups, label_sets, labels, free)  # fmt: skip
-
-
-def _encode_one(args):
-    path, index, seed, calibration = args
-    from .manifest import open_dataset  # in the worker process
-
-    dataset = open_dataset(path)
-    trial = dataset.load(index)
-    try:
-        if calibration is None:
-            neuron, time_s = trial_encoding.trial_spikes(trial, seed=seed)
-        else:
-            neuron, time_s = by_kind.encode_trial(trial, calibration, seed=seed)
-    except DatasetError as error:  # what the trial's meta gets wrong: name its file
-        raise DatasetError("%s: %s" % (dataset.path / dataset.manifest["trials"][index]["file"],
-                                       error)) from None  # fmt: skip
-    duration = trial.duration_s if calibration is None else by_kind.duration_s(trial)
-    return neuron.astype(np.int32), time_s, duration
-
-
-def encoding_of(dataset, calibration=None):
-    """(names, groups, calibration) of a dataset's input neurons: the paper's hand's
-    (encoders/trial.py; calibration None), or by kind (encoders/by_kind.py) with the given
-    calibration (a model's) or one fitted on the dataset's trials."""
-    described = dataset.manifest["streams"]
-    if trial_encoding.is_this_hand(described):
-        return (*trial_encoding.input_neurons(), None)
-    if calibration is None:
-        calibration = by_kind.fit(dataset, described)
-    by_kind.check_calibration(calibration, described)
-    return (*by_kind.neurons(calibration), calibration)
-
-
-def encode_dataset(dataset, bin_ms=20.0, workers=None, seed=0, progress=None, calibration=None):
-    """Encode every trial of an opened dataset (manifest.Dataset) into a SpikeTensor with all
-    input neurons (encoding_of); trial i's spindle draws use seed + i. workers: processes
-    (default: the CPUs); progress: a callable taking the number of trials done. A stream
-    encoded by kind that gives no spike in any trial is a DatasetError naming it."""
-    names, groups, calibration = encoding_of(dataset, calibration)
-    jobs = [(str(dataset.path), i, seed + i, calibration) for i in range(len(dataset))]
-    workers = workers or min(len(jobs), os.cpu_count() or 1) or 1
-    results = []
-    if workers == 1:
-        for job in jobs:
-            results.append(_encode_one(job))
-            if progress:
-                progress(1)
-    else:
-        # one process per CPU, each encoding on one thread: no oversubscription
-        pool = ProcessPoolExecutor(workers, initializer=use_one_thread)
-        try:
-            for result in pool.map(_encode_one, jobs, chunksize=8):
-                results.append(result)
-                if progress:
-                    progress(1)
-        finally:  # a failed trial ends the encoding now, not after every other trial
-            pool.shutdown(cancel_futures=True)
-    lengths = np.array([int(np.ceil(d * 1000.0 / bin_ms - 1e-9)) for _, _, d in results])
-    n_bins = int(lengths.max()) if len(lengths) else 0
-    spikes = np.zeros((len(results), len(names), n_bins), dtype=np.uint8)
-    for k, (neuron, time_s, _) in enumerate(results):
-        spikes[k, :, : lengths[k]] = trial_encoding.bin_spikes(
-            neuron, time_s, len(names), int(lengths[k]), bin_ms
-        )
-    labels = {}
-    for kind, kind_names in dataset.label_sets.items():
-        labels[kind] = np.array(
-            [kind_names.index(e["labels"][kind]) if e["labels"].get(kind) else -1
-             for e in dataset.entries], dtype=np.int64,
-        )  # fmt: skip
-    meta = {"source": str(dataset.path), "seed": seed}
-    if calibration is not None:
-        meta["encoding"] = calibration
-        _check_every_stream_spikes(spikes, groups)
-    return SpikeTensor(spikes, lengths, float(bin_ms), names, groups,
-                       dict(dataset.label_sets), labels, meta)  # fmt: skip
-
-
-def _check_every_stream_spikes(spikes, groups):
-    groups = np.asarray(groups)
-    for group in dict.fromkeys(groups.tolist()):
-        if not spikes[:, groups == group].any():
-            raise DatasetError("stream %r gives no spikes in any trial: its channels do not "
-                               "change (see its kinds and values)" % group)  # fmt: skip
 
 
 def describe(tensor):

@@ -1,4 +1,4 @@
-"""A recorded trial -> the spikes of every input neuron of the classifier, and their binning.
+"""A recorded trial -> the spikes of every input neuron of the classifier.
 
 The input neurons of the paper's network, in this order (INPUT_GROUPS names the groups of the
 ablation, Table II):
@@ -12,11 +12,9 @@ ablation, Table II):
 
 The object and pose tasks leave the temperatures out, as the paper does ("all" below: 97
 neurons); the material task uses them on its own (material.py). A trial without a stream
-gives no spikes for its neurons (a hand without skin still trains on its fingertips).
-
-Binning: the spikes of [k w, (k + 1) w) with w = bin_ms count in bin k (bin_index), a count
-rather than 0/1, so a neuron firing faster than 1 / w keeps its information; counts are
-clipped to 255 (uint8).
+gives no spikes for its neurons (a hand without skin still trains on its fingertips). The
+sensor sets of that choice are layout.SENSOR_SETS; the spikes are binned as
+dataset/spikes.py says (bin_spikes).
 """
 
 import numpy as np
@@ -29,13 +27,6 @@ from .spindle import encode_stretch
 STRETCH_SENSORS = 5  # the hand's Bend Labs sensors; spindle neurons 2 i (Ia), 2 i + 1 (II)
 
 INPUT_GROUPS = ("fingertip", "skin-force", "skin-accel", "skin-temp", "proprio")
-SENSOR_SETS = {
-    "all": ("fingertip", "skin-force", "skin-accel", "proprio"),  # no temperature (paper)
-    "fingertip": ("fingertip",),
-    "skin-force": ("skin-force",),
-    "skin-accel": ("skin-accel",),
-    "proprio": ("proprio",),
-}
 
 
 THIS_HAND_STREAMS = ("fingertip", "fingertip_counts", "skin", "stretch")
@@ -78,17 +69,6 @@ def input_neurons(layout=None, stretch_sensors=STRETCH_SENSORS):
         names += ["stretch%d.Ia" % i, "stretch%d.II" % i]
         groups += ["proprio", "proprio"]
     return names, groups
-
-
-def select(groups, sensors):
-    """Indices of the neurons of a sensor set (SENSOR_SETS key) in a list of group names."""
-    try:
-        wanted = SENSOR_SETS[sensors]
-    except KeyError:
-        raise ValueError(
-            "unknown sensor set %r (one of %s)" % (sensors, ", ".join(SENSOR_SETS))
-        ) from None
-    return [k for k, g in enumerate(groups) if g in wanted]
 
 
 def hand_streams(trial, layout):
@@ -161,24 +141,3 @@ def trial_spikes(trial, layout=None, seed=0):
         neuron.append(layout.n_neurons + ids.astype(np.int64))
         time_s.append(times)
     return np.concatenate(neuron), np.concatenate(time_s)
-
-
-BIN_EDGE = 1e-9  # tolerance of the division t / w at a bin edge, in bins
-
-
-def bin_index(time_s, bin_ms, t0_s=0.0):
-    """Bin of each time: floor((t - t0) / w); a time on an edge within float error (a 1 ms
-    step at 2.32 s, 2.32 / 0.04 = 57.999...) opens the next bin, as the step starting there
-    does. Offline binning and the live binner both use this."""
-    t = np.asarray(time_s, dtype=np.float64)
-    return np.floor((t - t0_s) * (1000.0 / bin_ms) + BIN_EDGE).astype(np.int64)
-
-
-def bin_spikes(neuron, time_s, n_neurons, n_bins, bin_ms):
-    """(n_neurons, n_bins) uint8 spike counts per bin (module docstring); spikes past the last
-    bin are dropped."""
-    k = bin_index(time_s, bin_ms)
-    keep = (k >= 0) & (k < n_bins)
-    index = np.asarray(neuron, dtype=np.int64)[keep] * n_bins + k[keep]
-    counts = np.bincount(index, minlength=n_neurons * n_bins)
-    return np.minimum(counts, 255).astype(np.uint8).reshape(n_neurons, n_bins)

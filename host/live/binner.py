@@ -11,7 +11,7 @@ to t). Spikes that arrive for a bin already taken are counted in `late_spikes`, 
 
 import numpy as np
 
-from ..encoders.trial import bin_index
+from ..dataset.spikes import bin_index
 
 
 class Binner:

@@ -2,7 +2,7 @@
 
     a dataset folder (manifest.json + trials)   the SNN gets the trials encoded by the host's
                                                 receptor models and the firmware's spindle
-                                                encoder (dataset/spikes.py), binned at bin_ms:
+                                                encoder (encoders/batch.py), binned at bin_ms:
                                                 the paper's hand's encoders for its streams,
                                                 any other hand's by channel kind (with a
                                                 calibration fitted on the folder's trials,
@@ -14,7 +14,7 @@
                                                 bin_ms may coarsen it by a whole factor
 
 Tasks name label sets: "object" (14 YCB objects) and "object-pose" (37 object-pose classes).
-Sensor sets: encoders/trial.py SENSOR_SETS ("all" leaves the temperatures out).
+Sensor sets: layout.SENSOR_SETS ("all" leaves the temperatures out).
 """
 
 from dataclasses import dataclass
@@ -31,8 +31,9 @@ from ..baselines.inputs import (
     stream_channels,
 )
 from ..dataset import DatasetError, open_dataset
-from ..dataset.spikes import encode_dataset, load_spikes
+from ..dataset.spikes import load_spikes
 from ..encoders import by_kind
+from ..encoders.batch import encode_dataset
 from ..encoders.trial import is_this_hand
 
 TASKS = {"object": "object", "object-pose": "object_pose"}
