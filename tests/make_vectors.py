@@ -312,6 +312,25 @@ def stream_cases():
         + hello_d + frames.build(C.SPIKES, 5, _spikes(60, [[2, 2]]))
     )  # fmt: skip
 
+    # SPEC 1.5: after a detected restart the next HELLO starts a session even with the old
+    # id; SPEC 1.5 and 2.1: a HELLO repeating the session id with other parameters starts
+    # none, and the frames after it are read with its parameters (here a 10-tick window).
+    def hello_at(seq, session, now_ticks, **fields):
+        fields = dict(HELLO_FIELDS, session=session, now_ticks=now_ticks, **fields)
+        return frames.build(C.HELLO, seq, message_from_fields(C.HELLO, fields))
+
+    same_id_after_restart = (
+        hello_at(0, 7, 1000) + frames.build(C.SPIKES, 1, _spikes(1000, []))
+        + frames.build(C.SPIKES, 2, _spikes(20, [])) + hello_at(3, 7, 30)
+        + frames.build(C.SPIKES, 4, _spikes(40, [[1, 2]]))
+    )  # fmt: skip
+    narrow = {"n_neurons": 4, "window": 10, "t0": 1020, "first": 0, "count": 4,
+              "spikes": [[0, 9], [3, 0]]}  # fmt: skip
+    new_parameters = (
+        hello_at(0, 1, 1000) + s1 + hello_at(2, 1, 1015, window_ticks=10)
+        + frames.build(C.SPIKES, 3, encode_spikes_payload(narrow))
+    )  # fmt: skip
+
     streams = [
         ("clean", clean),
         ("bit flip in a SPIKES frame", bytes(flipped)),
@@ -334,6 +353,11 @@ def stream_cases():
             b"\x01" * C.MAX_ENCODED + b"\x00" + clean,  # 510 codes 01: 509 zero bytes
         ),
         ("empty", b""),
+        ("a HELLO with the old session id after a detected restart", same_id_after_restart),
+        ("a HELLO of the same session with other parameters", new_parameters),
+        ("a SPIKES frame too short for t0, before any HELLO",
+         frames.build(C.SPIKES, 0, b"\x01") + hello_a + s1),
+        ("a run past MAX_ENCODED at the end of the log", clean + b"\x55" * 600),
     ]
     cases = []
     for name, wire in streams:
