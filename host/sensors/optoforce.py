@@ -53,6 +53,7 @@ import serial
 from ..layout import AXES, FINGERTIPS
 from ..serial_link import ReaderThread, StreamProtocol, open_serial
 from . import SensorError, SensorReader, scale_array
+from .scanner import SyncScanner
 
 __all__ = [
     "SensorError",
@@ -243,13 +244,13 @@ def build_frame(fmt, counter, status, counts):
     return body + struct.pack(">H", checksum(body))
 
 
-class OptoForceParser:
+class OptoForceParser(SyncScanner):
     """The DAQ's byte stream in, frames out: `feed(chunk)` returns the RawFrame and
     ConfigReply objects completed by the chunk, whatever its size and split points.
 
-    Resynchronisation: the parser only starts a frame at a 0xAA followed by a known header.
-    An unknown header, or a frame whose checksum does not match, costs one byte, and the
-    search goes on from the next 0xAA, so a frame starting inside a damaged one is still
+    Resynchronisation (scanner.py): a frame starts only at a 0xAA followed by a known
+    header. An unknown header, or a frame whose checksum does not match, costs one byte, and
+    the search goes on from the next 0xAA, so a frame starting inside a damaged one is still
     found. It never raises, and holds at most one frame's worth of bytes between calls.
 
     Counters: frames_ok, checksum_errors, bad_headers (a 0xAA that starts no known header),
@@ -267,49 +268,25 @@ class OptoForceParser:
         "reply_errors",
     )
 
+    SYNC = bytes((SYNC,))  # the module's 0xAA, as the bytes the scan looks for
+
     def __init__(self):
-        self._buf = bytearray()
+        super().__init__()
         self._last_counter = None
-        for name in self.COUNTERS:
-            setattr(self, name, 0)
 
-    def counters(self):
-        return {name: getattr(self, name) for name in self.COUNTERS}
-
-    def feed(self, data):
-        buf = self._buf
-        buf += data
-        out = []
-        pos = 0
-        while True:
-            start = buf.find(SYNC, pos)
-            if start < 0:
-                self.bytes_discarded += len(buf) - pos
-                pos = len(buf)
-                break
-            self.bytes_discarded += start - pos
-            pos = start
-            header = bytes(buf[pos : pos + 4])
-            length = _LENGTHS.get(header)
-            if length is None:
-                if len(header) < 4 and any(h.startswith(header) for h in _LENGTHS):
-                    break  # a header still arriving
-                self.bad_headers += 1
-                self.bytes_discarded += 1
-                pos += 1
-                continue
-            if len(buf) - pos < length:
-                break  # the frame is still arriving
-            frame = bytes(buf[pos : pos + length])
-            if checksum(frame[:-2]) != struct.unpack_from(">H", frame, length - 2)[0]:
-                self.checksum_errors += 1
-                self.bytes_discarded += 1
-                pos += 1
-                continue
-            out.append(self._decode(header, frame))
-            pos += length
-        del buf[:pos]
-        return out
+    def _examine(self, buf, pos):
+        header = bytes(buf[pos : pos + 4])
+        length = _LENGTHS.get(header)
+        if length is None:
+            if len(header) < 4 and any(h.startswith(header) for h in _LENGTHS):
+                return None  # a header still arriving
+            return 0, "bad_headers"
+        if len(buf) - pos < length:
+            return None  # the frame is still arriving
+        frame = bytes(buf[pos : pos + length])
+        if checksum(frame[:-2]) != struct.unpack_from(">H", frame, length - 2)[0]:
+            return 0, "checksum_errors"
+        return length, self._decode(header, frame)
 
     def _decode(self, header, frame):
         if header == REPLY_HEADER:

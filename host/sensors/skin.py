@@ -47,6 +47,7 @@ from shared_protocol.crc16 import crc16
 from ..layout import SKIN_ACCELERATIONS, SKIN_CELL_IDS, SKIN_FORCES, SKIN_TEMPERATURES, Layout
 from ..serial_link import ReaderThread, StreamProtocol, open_serial, reason
 from . import SensorError, SensorReader, scale_array
+from .scanner import Counted, SyncScanner
 
 __all__ = [
     "SensorError",
@@ -113,7 +114,7 @@ def unpack_packet(buf, pos=0):
     return SkinPacket(cell_id, seq, stamp, tuple(values[:a]), tuple(values[a:t]), tuple(values[t:]))
 
 
-class _SkinParser:
+class _SkinParser(Counted):
     """What both transports share: the known cells, sequence tracking, the counters.
 
     Counters: packets_ok, crc_errors, bad_header (wrong magic in a datagram, or a version
@@ -136,13 +137,9 @@ class _SkinParser:
     )
 
     def __init__(self, cell_ids=SKIN_CELL_IDS):
+        super().__init__()
         self.cell_ids = frozenset(cell_ids)
         self._last_seq = {}
-        for name in self.COUNTERS:
-            setattr(self, name, 0)
-
-    def counters(self):
-        return {name: getattr(self, name) for name in self.COUNTERS}
 
     def _accept(self, packet):
         """Count a well-formed packet; True if it comes from a cell of the layout."""
@@ -158,58 +155,28 @@ class _SkinParser:
         return True
 
 
-class SkinStreamParser(_SkinParser):
+class SkinStreamParser(SyncScanner, _SkinParser):
     """Packets back to back in a byte stream: `feed(chunk)` returns the SkinPackets the
     chunk completes, whatever its size and split points. A packet starts at the magic; a
-    bad version or CRC costs one byte and the search goes on from the next magic, so a
-    packet starting inside a damaged one is still found. Never raises; holds at most one
-    packet's worth of bytes between calls."""
+    bad version or CRC costs one byte and the search goes on from the next magic
+    (scanner.py), so a packet starting inside a damaged one is still found. Never raises;
+    holds at most one packet's worth of bytes between calls."""
 
-    def __init__(self, cell_ids=SKIN_CELL_IDS):
-        super().__init__(cell_ids)
-        self._buf = bytearray()
+    SYNC = MAGIC
 
-    def feed(self, data):
-        buf = self._buf
-        buf += data
-        out = []
-        pos = 0
-        while True:
-            start = buf.find(MAGIC, pos)
-            if start < 0:
-                keep = 1 if buf[-1:] == MAGIC[:1] else 0  # a magic may be half here
-                start = max(pos, len(buf) - keep)
-                self.bytes_discarded += start - pos
-                pos = start
-                break
-            self.bytes_discarded += start - pos
-            pos = start
-            if len(buf) - pos < 3:
-                break  # the version is still arriving
-            if buf[pos + 2] != VERSION:
-                self.bad_header += 1
-                self.bytes_discarded += 1
-                pos += 1
-                continue
-            if len(buf) - pos < PACKET_SIZE:
-                break  # the packet is still arriving
-            problem = packet_problem(buf, pos)
-            if problem is not None:
-                # Cut short by the next packet? Then its magic lies inside.
-                nxt = buf.find(MAGIC, pos + 1, pos + PACKET_SIZE + 1)
-                if nxt >= 0:
-                    self.truncated += 1
-                else:
-                    self.crc_errors += 1
-                self.bytes_discarded += 1
-                pos += 1
-                continue
-            packet = unpack_packet(buf, pos)
-            pos += PACKET_SIZE
-            if self._accept(packet):
-                out.append(packet)
-        del buf[:pos]
-        return out
+    def _examine(self, buf, pos):
+        if len(buf) - pos < 3:
+            return None  # the version is still arriving
+        if buf[pos + 2] != VERSION:
+            return 0, "bad_header"
+        if len(buf) - pos < PACKET_SIZE:
+            return None  # the packet is still arriving
+        if packet_problem(buf, pos) is not None:
+            # Cut short by the next packet? Then its magic lies inside.
+            cut = buf.find(MAGIC, pos + 1, pos + PACKET_SIZE + 1) >= 0
+            return 0, "truncated" if cut else "crc_errors"
+        packet = unpack_packet(buf, pos)
+        return PACKET_SIZE, packet if self._accept(packet) else None
 
 
 class SkinDatagramParser(_SkinParser):
@@ -227,7 +194,7 @@ class SkinDatagramParser(_SkinParser):
         else:
             problem = packet_problem(datagram)
         if problem is not None:
-            setattr(self, problem, getattr(self, problem) + 1)
+            self._count(problem)
             self.bytes_discarded += n
             return None
         packet = unpack_packet(datagram)
