@@ -171,7 +171,10 @@ class Source:
             "rate_hz": BASELINE_RATE_HZ,
             "duration_s": duration,
         }
-        return Inputs(X[keep], ids[keep], names, channels, spec)
+        # every trial labelled (the usual case): the grid itself, shared by both tasks'
+        # inputs rather than copied (it is the largest array of an evaluation)
+        X = X if len(keep) == len(X) else X[keep]
+        return Inputs(X, ids[keep], names, channels, spec)
 
     def _raw_grid(self, sensors):
         """(X, channel names, duration) of every trial on the common grid."""

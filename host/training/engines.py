@@ -86,8 +86,7 @@ class Processes:
         todo, results = context.Queue(), context.Queue()
         workers = []
         try:
-            for key in sorted({job.inputs_key for job in jobs}):
-                _save_inputs(folder, key, inputs_of(key))
+            _save_inputs(folder, {job.inputs_key for job in jobs}, inputs_of)
             for job in jobs:
                 todo.put(job)
             for _ in range(self.workers):
@@ -139,20 +138,29 @@ def _key_name(key):
     return "-".join(key)
 
 
-def _save_inputs(folder, key, inputs):
-    name = _key_name(key)
-    np.save(folder / (name + ".npy"), np.ascontiguousarray(inputs.X))
-    np.save(folder / (name + ".y.npy"), inputs.y)
-    meta = {"classes": inputs.classes, "channels": inputs.channels, "spec": inputs.spec}
-    (folder / (name + ".json")).write_text(json.dumps(meta))
+def _save_inputs(folder, keys, inputs_of):
+    """Each input's labels and names, and each distinct X once (the baselines' raw grid is
+    one array for both tasks, data.py)."""
+    arrays = {}  # id(X) -> (X, file name); X held so that its id stays its own
+    for key in sorted(keys):
+        inputs, name = inputs_of(key), _key_name(key)
+        if id(inputs.X) not in arrays:
+            arrays[id(inputs.X)] = (inputs.X, name + ".npy")
+            np.save(folder / (name + ".npy"), np.ascontiguousarray(inputs.X))
+        np.save(folder / (name + ".y.npy"), inputs.y)
+        meta = {"classes": inputs.classes, "channels": inputs.channels, "spec": inputs.spec,
+                "X": arrays[id(inputs.X)][1]}  # fmt: skip
+        (folder / (name + ".json")).write_text(json.dumps(meta))
 
 
-def _load_inputs(folder, key):
+def _load_inputs(folder, key, arrays):
+    """The inputs of key; arrays: X already mapped in this process, by file name."""
     name = _key_name(key)
     meta = json.loads((folder / (name + ".json")).read_text())
-    X = np.load(folder / (name + ".npy"), mmap_mode="r")  # shared through the page cache
-    return Inputs(X, np.load(folder / (name + ".y.npy")), meta["classes"], meta["channels"],
-                  meta["spec"])  # fmt: skip
+    if meta["X"] not in arrays:  # memory-mapped: shared through the page cache
+        arrays[meta["X"]] = np.load(folder / meta["X"], mmap_mode="r")
+    return Inputs(arrays[meta["X"]], np.load(folder / (name + ".y.npy")), meta["classes"],
+                  meta["channels"], meta["spec"])  # fmt: skip
 
 
 def _die_with_parent():
@@ -171,7 +179,7 @@ def _worker(todo, results, threads, folder):
     import torch
 
     torch.set_num_threads(threads)
-    folder, loaded = Path(folder), {}
+    folder, loaded, arrays = Path(folder), {}, {}
     while True:
         job = todo.get()
         if job is None:
@@ -179,7 +187,7 @@ def _worker(todo, results, threads, folder):
         results.put(("start", os.getpid(), job.name, None))
         try:
             if job.inputs_key not in loaded:
-                loaded[job.inputs_key] = _load_inputs(folder, job.inputs_key)
+                loaded[job.inputs_key] = _load_inputs(folder, job.inputs_key, arrays)
             result = run_job(job, loaded[job.inputs_key])
         except Exception as error:  # reported by the parent, which stops the evaluation
             results.put(("error", os.getpid(), job.name, "%s: %s" % (type(error).__name__,
@@ -261,11 +269,12 @@ class Ray:
             return
         ray, started = self._init()
         try:
-            task = ray.remote(num_cpus=self.threads, num_gpus=self._gpus(ray, jobs))(run_job)
-            refs = {key: ray.put(inputs_of(key)) for key in {job.inputs_key for job in jobs}}
+            task = ray.remote(num_cpus=self.threads, num_gpus=self._gpus(ray, jobs))(_ray_run)
+            refs = _put_inputs(ray, {job.inputs_key for job in jobs}, inputs_of)
             pending = {}
             for job in jobs:
-                pending[task.remote(job, refs[job.inputs_key], self.threads)] = job
+                x_ref, rest = refs[job.inputs_key]
+                pending[task.remote(job, x_ref, rest, self.threads)] = job
                 if events is not None:
                     events("submit", job)
             while pending:
@@ -279,3 +288,23 @@ class Ray:
         finally:
             if started:
                 ray.shutdown()
+
+
+def _put_inputs(ray, keys, inputs_of):
+    """{key: (ref of X, the rest of its Inputs)}: each distinct X goes into the object store
+    once (Ray then copies it to a node once, however many of its tasks read it)."""
+    arrays, refs = {}, {}
+    for key in keys:
+        inputs = inputs_of(key)
+        if id(inputs.X) not in arrays:
+            arrays[id(inputs.X)] = (inputs.X, ray.put(inputs.X))
+        rest = Inputs(None, inputs.y, inputs.classes, inputs.channels, inputs.spec)
+        refs[key] = (arrays[id(inputs.X)][1], rest)
+    return refs
+
+
+def _ray_run(job, X, rest, threads):
+    """A Ray task: run_job on the inputs reassembled (Ray resolves X, a top-level argument,
+    from the node's object store without copying)."""
+    inputs = Inputs(X, rest.y, rest.classes, rest.channels, rest.spec)
+    return run_job(job, inputs, threads)
