@@ -355,8 +355,10 @@ def stream_cases():
         ("empty", b""),
         ("a HELLO with the old session id after a detected restart", same_id_after_restart),
         ("a HELLO of the same session with other parameters", new_parameters),
-        ("a SPIKES frame too short for t0, before any HELLO",
-         frames.build(C.SPIKES, 0, b"\x01") + hello_a + s1),
+        (
+            "a SPIKES frame too short for t0, before any HELLO",
+            frames.build(C.SPIKES, 0, b"\x01") + hello_a + s1,
+        ),
         ("a run past MAX_ENCODED at the end of the log", clean + b"\x55" * 600),
     ]
     cases = []
