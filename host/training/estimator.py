@@ -169,7 +169,7 @@ class Classifier:
             if not torch.isfinite(batch_loss):
                 raise ValueError(
                     "training diverged: the loss became %s (a lower --lr, or inputs with "
-                    "NaN or infinite values?)" % float(batch_loss)
+                    "NaN or infinite values?)" % float(batch_loss.detach())
                 )
             optimizer.zero_grad()
             batch_loss.backward()
