@@ -76,10 +76,37 @@ def test_a_killed_parent_takes_its_workers_with_it(grasps, tmp_path):
     assert children  # the two workers (and multiprocessing's resource tracker)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
-    deadline = time.monotonic() + 10
-    while any(_alive(pid) for pid in children) and time.monotonic() < deadline:
+    _assert_gone(children)
+
+
+@pytest.mark.slow
+def test_sigterm_stops_the_workers_and_says_what_is_kept(grasps, tmp_path):
+    """SIGTERM (or Ctrl-C) mid-way: exit status 130 within seconds, the workers gone, the
+    queue of jobs nobody will read not blocking the exit, and the folder named."""
+    out = tmp_path / "eval"
+    argv = ["evaluate", "--data", str(grasps), "--out", str(out), "--workers", "2"]
+    argv += SMOKE[:4] + ["--repeats", "4", "--epochs", "3", "--no-progress"]
+    proc = subprocess.Popen([sys.executable, "-c", CLI] + argv, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True)  # fmt: skip
+    deadline = time.monotonic() + 120
+    while not list((out / "runs").glob("*.json")) and proc.poll() is None:
+        assert time.monotonic() < deadline
         time.sleep(0.1)
-    assert not [pid for pid in children if _alive(pid)]
+    children = _children(proc.pid)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 130
+    assert "finished runs are kept in %s" % out in err and "Traceback" not in err
+    _assert_gone(children)
+
+
+def _assert_gone(pids, within_s=10):
+    """The processes end within a few seconds (multiprocessing's resource tracker sees its
+    parent's end only when it next reads)."""
+    deadline = time.monotonic() + within_s
+    while any(_alive(pid) for pid in pids) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not [pid for pid in pids if _alive(pid)]
 
 
 def _children(pid):
@@ -169,6 +196,36 @@ def test_a_failed_run_in_a_worker_is_reported_with_its_name():
     with pytest.raises(engines.RunError, match="lstm_object_all_r0: ValueError: training "
                                                "diverged"):  # fmt: skip
         list(runs)
+
+
+ABANDONED = """
+import numpy as np
+from neurohand.training import engines
+from neurohand.training.data import Inputs
+from neurohand.training.runs import Job
+
+if __name__ == "__main__":  # spawn imports this file again in each worker
+    X = np.random.default_rng(0).poisson(1, (20, 3, 8)).astype(np.float32)
+    inputs = Inputs(X, np.arange(20) % 2, ["a", "b"], ["c0", "c1", "c2"], {})
+    bulky = {"epochs": 1, "device": "cpu", "padding": "x" * (1 << 20)}
+    jobs = [Job("snn", "object", "all", r, 0, np.arange(14), np.arange(14, 20), bulky)
+            for r in range(40)]
+    runs = engines.Processes(2, threads=1).run(jobs, lambda key: inputs)
+    next(runs)
+    runs.close()  # as an interrupted evaluation does: 39 jobs, 39 MB, never read
+    print("closed")
+"""
+
+
+@pytest.mark.slow
+def test_jobs_left_unread_do_not_hold_up_the_exit(tmp_path):
+    """The job queue's feeder thread would wait forever at exit to push jobs no worker
+    will read (more than a pipe holds): an interrupted evaluation must still end."""
+    script = tmp_path / "abandon.py"
+    script.write_text(ABANDONED)
+    proc = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                          timeout=60)  # fmt: skip
+    assert proc.returncode == 0 and "closed" in proc.stdout, proc.stderr[-2000:]
 
 
 def test_threads_are_shared_out_among_the_workers():

@@ -13,6 +13,9 @@ distinct input is prepared once and shipped once: to worker processes as a memor
 hears "start" when a run begins training where that can be known (serial and processes) and
 "submit" where it cannot (Ray: a task waits for free CPUs on the cluster). scratch: a folder
 for the worker processes' input files (None: a temporary one).
+
+Worker processes are spawned (a fresh interpreter each), so a script that uses Processes
+itself needs the usual `if __name__ == "__main__":` guard around it.
 """
 
 import ctypes
@@ -121,6 +124,9 @@ class Processes:
                     worker.terminate()
             for worker in workers:
                 worker.join()
+            for q in (todo, results):  # jobs no worker will read must not block our exit
+                q.cancel_join_thread()
+                q.close()
             shutil.rmtree(folder, ignore_errors=True)
 
 
@@ -128,10 +134,13 @@ def _check_alive(workers, running):
     for worker in workers:
         if worker.exitcode not in (None, 0):
             job = running.get(worker.pid)
-            raise RunError(
-                "a worker process ended with exit code %s%s (out of memory?)"
-                % (worker.exitcode, " while training " + job.name if job else "")
+            how = (
+                "was killed by signal %d (out of memory?)" % -worker.exitcode
+                if worker.exitcode < 0
+                else "ended with exit code %d" % worker.exitcode
             )
+            raise RunError("a worker process %s%s" % (how, " while training " + job.name
+                                                      if job else ""))  # fmt: skip
 
 
 def _key_name(key):
