@@ -180,6 +180,7 @@ def _separable(seed, n=32, time=60, channels=5):
     return x, y
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "make",
     [

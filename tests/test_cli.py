@@ -151,6 +151,7 @@ def test_instruction_counts_are_per_iteration(tmp_path):
     assert emitted < 1  # bytecode only: nothing emitted at run time
 
 
+@pytest.mark.slow
 def test_flash_dry_run_builds_the_bundle(tmp_path, capsys):
     out = tmp_path / "bundle"
     assert main(["flash", "--dry-run", "--out", str(out)]) == 0

@@ -186,6 +186,7 @@ def test_a_changed_dataset_is_refused_on_the_command_line(grasps, tmp_path, caps
     assert "another configuration (data_sha256:" in err and "Traceback" not in err
 
 
+@pytest.mark.slow
 def test_a_failed_run_in_a_worker_is_reported_with_its_name():
     X = np.full((20, 3, 8), np.nan, dtype=np.float32)
     y = np.arange(20) % 2

@@ -115,6 +115,7 @@ def _corner(which):
 PERIODS_US = (1_000_000, 6_667, 2_400, 2_000)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("period_us", PERIODS_US)
 @pytest.mark.parametrize("corner", ["high", "negative", "low", "slow"])
 def test_spindle_arithmetic_stays_small(micropython_stub, period_us, corner):

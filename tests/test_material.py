@@ -66,6 +66,7 @@ def test_long_contact_reading_reaches_the_contact_temperature_within_the_lag():
     assert abs(reading[t >= 6 * tau] - t_c).max() < 0.05
 
 
+@pytest.mark.slow
 def test_scheme_matches_the_erf_solution_and_converges():
     """The sensor face 0.5 mm into the cell against T_c + (T2 - T_c) erf(x / 2 sqrt(alpha t)):
     the error shrinks as the grid (and with it the step) is refined."""
