@@ -186,6 +186,17 @@ def test_a_changed_dataset_is_refused_on_the_command_line(grasps, tmp_path, caps
     assert "another configuration (data_sha256:" in err and "Traceback" not in err
 
 
+def test_one_progress_bar_counts_reused_runs_and_those_training(grasps, tmp_path, capsys):
+    argv = ["evaluate", "--data", str(grasps), "--out", str(tmp_path / "eval"), "--models",
+            "snn", "--tasks", "object", "--epochs", "1"]  # fmt: skip
+    assert main(argv + ["--repeats", "2", "--no-progress"]) == 0
+    capsys.readouterr()
+    assert main(argv + ["--repeats", "3"]) == 0  # the third repeat is new
+    err = capsys.readouterr().err
+    assert "runs:  67%" in err and "2/3" in err and "1 training" in err
+    assert "3/3" in err and "snn object all repeat 2" in err and "repeat 0" not in err
+
+
 @pytest.mark.slow
 def test_a_failed_run_in_a_worker_is_reported_with_its_name():
     X = np.full((20, 3, 8), np.nan, dtype=np.float32)

@@ -134,21 +134,17 @@ def run(args):
     store = _store(args, options)
     bar = LazyBar(progress, desc="runs", unit="run")
 
-    def show(counts):
-        encoding.close()  # the inputs are ready once a run starts
-        if bar.bar is None:
-            bar.kw.update(total=counts["total"], initial=counts["reused"])
-            bar.update(0)
-        if bar.bar is not None:
-            bar.bar.set_postfix_str("%d training" % counts["running"], refresh=False)
-
     def on_start(job, counts):
-        show(counts)
+        encoding.close()  # the inputs are ready once a run starts
+        bar.kw.update(total=counts["total"], initial=counts["reused"])  # (on creation)
+        bar.update(0)
         if bar.bar is not None:
-            bar.bar.refresh()
+            waiting = counts["running"] or counts["submitted"]
+            bar.bar.set_postfix_str("%d %s" % (waiting, "training" if counts["running"]
+                                              else "submitted"))  # fmt: skip
 
     def on_run(result, counts):
-        show(counts)
+        on_start(None, counts)
         bar.update(1)
         tqdm.write("%s %s %s repeat %d: accuracy %.4f (%d epochs, %.0f s)" % (
             result["model"], result["task"], result["sensors"], result["repeat"],

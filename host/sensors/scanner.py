@@ -43,9 +43,6 @@ class SyncScanner(Counted):
         super().__init__(*args, **kwargs)
         self._buf = bytearray()
 
-    def _examine(self, buf, pos):
-        raise NotImplementedError
-
     def feed(self, data):
         buf = self._buf
         buf += data

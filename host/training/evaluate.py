@@ -110,8 +110,8 @@ def evaluate(source, models, tasks, ablation=False, repeats=5, train_fraction=0.
     engine (engines.py; None: Serial) trains the runs; store (runstore.RunStore, opened)
     keeps each finished run as it ends and gives back those an earlier, interrupted
     evaluation finished, which are not trained again. on_run(result, counts) after each run,
-    on_start(job, counts) as one begins (or is submitted); counts: {"done", "running",
-    "total", "reused"}.
+    on_start(job, counts) as one begins (or is submitted to a cluster); counts: {"done",
+    "running", "submitted" (to a cluster, not known to run yet), "total", "reused"}.
     """
     options = dict(options or {})
     engine = engine or Serial()
@@ -121,11 +121,11 @@ def evaluate(source, models, tasks, ablation=False, repeats=5, train_fraction=0.
     planned = jobs(labels, runs, repeats, train_fraction, seed, options)
     finished = store.done([job.name for job in planned]) if store is not None else {}
     todo = [job for job in planned if job.name not in finished]
-    counts = {"done": len(finished), "running": 0, "total": len(planned),
+    counts = {"done": len(finished), "running": 0, "submitted": 0, "total": len(planned),
               "reused": len(finished)}  # fmt: skip
 
-    def started(kind, job):
-        counts["running"] += 1
+    def started(kind, job):  # "start": training here; "submit": queued on a cluster
+        counts["running" if kind == "start" else "submitted"] += 1
         if on_start is not None:
             on_start(job, counts)
 
@@ -140,7 +140,7 @@ def evaluate(source, models, tasks, ablation=False, repeats=5, train_fraction=0.
             store.save(job.name, result)
         finished[job.name] = result
         counts["done"] += 1
-        counts["running"] -= 1
+        counts["running" if counts["running"] else "submitted"] -= 1
         if on_run is not None:
             on_run(result, counts)
     results = [finished[job.name] for job in planned]
