@@ -5,7 +5,7 @@ only the runs that were still training:
                                the training options, the split fraction and base seed, the
                                neurohand version. A second evaluation into OUT must match it
     OUT/runs/MODEL_TASK_SENSORS_rREPEAT.json
-                               one finished run (evaluate.run_one's result), written
+                               one finished run (runs.run_job's result), written
                                atomically (a temporary file, fsync, rename) as the run ends
     OUT/results.json           the tables over the runs of the last completed evaluation
 
