@@ -4,7 +4,8 @@ them into muscle-spindle spikes, stream frames, obey the host's commands.
 One cooperative loop; per sample slot: read every sensor (a faulted one is skipped and
 retried with back-off), update the spindle rates, draw the slot's spikes into the open
 windows, send the windows that closed, and the RAW frame when raw output is on. Between
-slots: host commands, STATUS every second, HELLO every ten seconds, the watchdog.
+slots: host commands, STATUS and SESSION every second, HELLO (with a SESSION) every ten
+seconds, the watchdog.
 Everything the slot touches is preallocated: the steady state allocates nothing.
 """
 
@@ -102,6 +103,12 @@ class Device:
         )
         self.status = messages.Status([(0, 0)] * n)
         self.session = _urandom_u32() & 0xFFFF
+        # The session's SESSION frame (protocol 1.1): 26 bytes on the wire that a noisy line
+        # lets through where the long HELLO rarely gets through; with the layout of a HELLO
+        # it saw before the reset, a receiver follows the new session from it.
+        self.session_frame = messages.Session(
+            self.session, 0, config.TICK_US, config.WINDOW_TICKS, 2 * n, rate_mhz, 0
+        )
         self.streaming = config.AUTOSTART
         self.raw_on = config.RAW_AT_START
         columns = sum(len(f.raw_columns()) for f in self.fingers)
@@ -146,6 +153,17 @@ class Device:
             neurons,
             raw,
         )
+
+    def announce(self):
+        """The session's HELLO, then its SESSION frame."""
+        self.sender.send_hello(self.hello())
+        self.send_session()
+
+    def send_session(self):
+        s = self.session_frame
+        s.now_ticks = self.schedule.tick & 0xFFFFFFFF
+        s.sample_rate_mhz = self.schedule.rate_mhz
+        self.sender.send_session(s)
 
     def send_status(self):
         s = self.status
@@ -214,7 +232,7 @@ class Device:
             except ValueError:  # outside ENCODER_PARAM_RANGES, or NaN
                 return ACK_BAD_ARGUMENT
         elif command == CMD_HELLO:
-            self.sender.send_hello(self.hello())
+            self.announce()
         elif command == CMD_STATUS:
             self.send_status()
         elif command == CMD_SEED:
@@ -243,7 +261,7 @@ class Device:
                 n, self.config.WINDOW_TICKS, depth, self.sender, self.windows.spike_log
             )
             self.windows.restart(self.schedule.tick)
-        self.sender.send_hello(self.hello())
+        self.announce()
 
     # --- the sample slot --------------------------------------------------------------
 
@@ -337,7 +355,7 @@ class Device:
         for f in self.fingers:
             f.begin(self.mux, rate_hz, now_ms)
         self.link.write(b"\x00", 1)  # end whatever partial frame the line holds
-        self.sender.send_hello(self.hello())
+        self.announce()
         self.schedule.due_us = time.ticks_us()
         if self.windows.spike_log is not None:
             # Debug log header: session id and the device clock at session time 0.
@@ -358,13 +376,14 @@ class Device:
             if time.ticks_diff(now_ms, status_at) >= self.config.STATUS_INTERVAL_MS:
                 status_at = now_ms
                 self.send_status()
+                self.send_session()
                 self.roll_step_peak()
             if time.ticks_diff(now_ms, hello_at) >= self.config.HELLO_INTERVAL_MS:
                 hello_at = now_ms
-                self.sender.send_hello(self.hello())
+                self.announce()
             if boot_hellos and time.ticks_diff(now_ms, boot_ms) >= boot_hellos[0]:
                 boot_hellos.pop(0)
-                self.sender.send_hello(self.hello())
+                self.announce()
             wait = -self.schedule.late_us(time.ticks_us())
             if wait > 1200:
                 # Short naps: a command (a ping above all) waits at most a millisecond.

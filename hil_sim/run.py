@@ -19,6 +19,7 @@ from neurohand.receiver import Receiver
 from shared_protocol.constants import CMD_STOP, HEADER_SIZE, HELLO
 from shared_protocol.messages import unpack_hello
 from shared_protocol.reader import FrameReader
+from shared_protocol.session import SessionDecoder
 
 from .device import SimulatedDevice
 from .faults import parse_faults
@@ -95,11 +96,39 @@ def _intact_frames(data):
     return out
 
 
-def _tail_losses(clean, delivered):
-    """Frames lost after the last frame of their session that arrived: no receiver can know
-    of them (the device reset before a later frame of that session got through). Sent frames
-    are matched to delivered ones by content (order is kept on a serial line); sessions are
-    told apart by the HELLO that opens each in the clean stream."""
+class _FrameSpikes:
+    """Listener of a SessionDecoder fed the clean stream's frames: for each frame read as
+    SPIKES, (session id, window start, spikes, ticks since its session began, the session's
+    index: 0 for the boot's, then one per reset)."""
+
+    def __init__(self, n_frames):
+        self.by_frame = [None] * n_frames
+        self.frame = 0
+        self._session, self._start = None, 0
+
+    def on_hello(self, hello, new_session):
+        if new_session:
+            self._session, self._start = hello.session, hello.now_ticks
+
+    def on_spikes(self, session_index, window_tick, neurons, ticks):
+        self.by_frame[self.frame] = (self._session, window_tick, len(neurons),
+                                     window_tick - self._start, session_index)  # fmt: skip
+
+
+def _latest_s(frames):
+    return round(max(f[3] for f in frames) * TICK_US * 1e-6, 3) if frames else None
+
+
+def _delivery(clean, delivered):
+    """What the line let through, from the stream the device wrote and the one the host
+    got. Sent frames are matched to delivered ones by content (a serial line keeps order);
+    sessions are told apart by the HELLO that opens each in the clean stream.
+
+    Returns (unobservable, intact_spikes): the lost frames no receiver can count, which
+    are those before the first frame that arrived, and those after the last frame of
+    their session that arrived (the device reset, or the run ended, before a later frame
+    of that session got through); and for each SPIKES frame that arrived intact, its entry
+    of _FrameSpikes.by_frame."""
     sent = _intact_frames(clean)
     session_of = []
     session, current_id = -1, None
@@ -109,21 +138,29 @@ def _tail_losses(clean, delivered):
             if session_id != current_id:
                 session, current_id = session + 1, session_id
         session_of.append(session)
-    last_received = {}
+    arrived = []
     j = 0
     for frame in _intact_frames(delivered):
         while j < len(sent) and sent[j] != frame:
             j += 1
         if j == len(sent):
             break
-        last_received[session_of[j]] = j
+        arrived.append(j)
         j += 1
-    tail = 0
-    for k in range(session):  # the last session ends with the run, not with a reset
-        members = [i for i, s in enumerate(session_of) if s == k]
-        last = last_received.get(k, -1)
-        tail += sum(1 for i in members if i > last)
-    return tail
+    last_received = {}
+    for j in arrived:
+        last_received[session_of[j]] = j
+    first = arrived[0] if arrived else len(sent)
+    unobservable = sum(
+        1 for i in range(len(sent)) if i < first or i > last_received.get(session_of[i], -1)
+    )
+    spikes = _FrameSpikes(len(sent))
+    decoder = SessionDecoder(spikes)
+    for i, frame in enumerate(sent):
+        spikes.frame = i
+        decoder.frame(frame[0] & 0x0F, frame[1], frame, len(frame) - HEADER_SIZE)
+    intact_spikes = [spikes.by_frame[j] for j in arrived if spikes.by_frame[j] is not None]
+    return unobservable, intact_spikes
 
 
 def _true_time_s(clock, due_us, session_us):
@@ -254,7 +291,9 @@ def _score(work, device, line, receiver, batches, plan, interpreter, duration, d
     during_nack = {FINGERS[sensor]: per_sensor(start, end) for sensor, start, end in plan.nack}
 
     sent = decode_log(line.clean_bytes())[0]
-    unobservable = _tail_losses(line.clean_bytes(), line.delivered_bytes())
+    unobservable, intact = _delivery(line.clean_bytes(), line.delivered_bytes())
+    placed = {(b.session_id, b.window_tick) for b in batches}
+    unplaced = [f for f in intact if (f[0], f[1]) not in placed]
     counters = receiver.counters()
     resets_seen = counters["resets"]
     sessions_with_spikes = len({b.session for b in batches if len(b.neuron)})
@@ -268,6 +307,12 @@ def _score(work, device, line, receiver, batches, plan, interpreter, duration, d
         "spikes_received": received,
         "spikes_misattributed": misattributed,
         "spikes_lost": spikes_emitted - len(matched),
+        "spikes_in_intact_frames": sum(f[2] for f in intact),
+        "spikes_unplaced": sum(f[2] for f in unplaced),
+        # the latest of them, from the start of their session: after the boot (the
+        # receiver has no layout yet: it needs a HELLO) and after a reset (a SESSION does)
+        "unplaced_after_boot_until_s": _latest_s([f for f in unplaced if f[4] == 0]),
+        "unplaced_after_reset_until_s": _latest_s([f for f in unplaced if f[4] > 0]),
         "frames_sent": sent["frames_ok"],
         "frames_received": counters["frames_ok"],
         "frames_lost_reported": counters["frames_lost"],

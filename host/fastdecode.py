@@ -26,13 +26,15 @@ _COUNTER_NAMES = (
     "spike_frames_without_session",
     "spikes",
 )
-_TYPE_NAMES = ("hello", "spikes", "raw", "status", "command", "ack")
+_TYPE_NAMES = ("hello", "spikes", "raw", "status", "command", "ack", "session")
 
 
 def decode_log(data):
     """Decode a whole byte log. Returns (counters, session, neuron, tick, hello_runs):
     counters as in the portable decoder; int32/int32/int64 arrays, one entry per spike;
-    and for each session the (start, end) offsets in data of the run holding its HELLO."""
+    and for each session the (start, end) offsets in data of the run holding the HELLO that
+    gave it its layout, then those of the run holding the SESSION frame that opened it
+    (-1, -1 when the HELLO did)."""
     data = bytes(data)
     capacity = max(1024, 16 * len(data))
     hello_capacity = 16
@@ -41,7 +43,7 @@ def decode_log(data):
         session = np.empty(capacity, np.int32)
         neuron = np.empty(capacity, np.int32)
         tick = np.empty(capacity, np.int64)
-        runs = np.empty(2 * hello_capacity, np.int64)
+        runs = np.empty(4 * hello_capacity, np.int64)
         n = lib.nh_decode_log(
             data,
             len(data),
@@ -62,5 +64,5 @@ def decode_log(data):
     out = {name: int(getattr(counters, name)) for name in _COUNTER_NAMES}
     for index, name in enumerate(_TYPE_NAMES):
         out[name + "_frames"] = int(counters.by_type[index])
-    hello_runs = runs[: 2 * out["sessions"]].reshape(-1, 2)
+    hello_runs = runs[: 4 * out["sessions"]].reshape(-1, 4)
     return out, session[:n].copy(), neuron[:n].copy(), tick[:n].copy(), hello_runs

@@ -22,6 +22,7 @@ _EXPORTED = (
     "STATUS",
     "COMMAND",
     "ACK",
+    "SESSION",
     "HEADER_SIZE",
     "CRC_SIZE",
     "MAX_BODY",
@@ -32,6 +33,9 @@ _EXPORTED = (
     "COUNT_K_BITS",
     "SUBSET_FIELD_BITS",
     "HELLO_FIXED_SIZE",
+    "HELLO_PARAMETERS_SIZE",
+    "HELLO_RATE_OFFSET",
+    "SESSION_SIZE",
     "MAX_DEVICE_ID",
     "STATUS_FIXED_SIZE",
     "CMD_PING",
@@ -44,7 +48,7 @@ typedef struct {
     int64_t version_errors, resyncs, bytes_discarded, pending_bytes;
     int64_t sessions, sequence_gaps, frames_lost, malformed, unknown_types;
     int64_t spike_frames_without_session, spikes;
-    int64_t by_type[6];
+    int64_t by_type[7];
 } nh_counters;
 int64_t nh_decode_log(const uint8_t *data, int64_t n, int32_t *session, int32_t *neuron,
                       int64_t *tick, int64_t capacity, int64_t *hello_runs,

@@ -37,6 +37,10 @@ from .serial_link import Delivery, ReaderThread, StreamProtocol
 DEFAULT_BAUD = 921600
 HELLO_BACKOFF_FIRST_S = 0.1  # asking again for a lost session: at once, then doubling
 HELLO_BACKOFF_MAX_S = 2.0
+# Until a connection's first session arrives, ask this often: on a clean line the boot HELLO
+# or the first answer ends it at once; on a line that lets one HELLO in 17 through (bit
+# error rate 1e-3 and one byte in 100 dropped), 50 asks in 5 s get one through 19 times in 20.
+HELLO_ASK_INTERVAL_S = 0.1
 
 
 @dataclass
@@ -184,7 +188,7 @@ class Receiver:
                 next_ping = now
             if not self._hello_since_connect.is_set() and now >= next_hello:
                 self.command(CMD_HELLO)
-                next_hello = now + 0.5
+                next_hello = now + HELLO_ASK_INTERVAL_S
             # Spikes it cannot place (a reset whose HELLO was lost, or no HELLO yet): ask
             # for the session at once, then with a doubling back-off, not only the device's
             # own repeat ten seconds later.

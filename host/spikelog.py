@@ -11,7 +11,7 @@ import numpy as np
 from shared_protocol import cobs
 from shared_protocol import session as portable
 from shared_protocol.constants import AFFERENT_NAMES, CRC_SIZE, HEADER_SIZE
-from shared_protocol.messages import Hello, unpack_hello
+from shared_protocol.messages import Hello, hello_from_session, unpack_hello, unpack_session
 
 SPIKES_NPZ_FORMAT = "neurohand-spikes-1"
 
@@ -84,10 +84,21 @@ def _hello_info(hello: Hello):
     }
 
 
-def _hello_from_run(data, start, end):
+def _payload(data, start, end):
     body = bytearray(end - start)
     size = cobs.decode_into(data, start, end, body)
-    return unpack_hello(body, HEADER_SIZE, size - CRC_SIZE)
+    return body, size - CRC_SIZE
+
+
+def _hello_from_runs(data, runs):
+    """The Hello of a session from the fast decoder's runs: its HELLO's, or the HELLO's
+    layout with the parameters of the SESSION frame that opened it."""
+    body, end = _payload(data, int(runs[0]), int(runs[1]))
+    hello = unpack_hello(body, HEADER_SIZE, end)
+    if runs[2] < 0:
+        return hello
+    body, end = _payload(data, int(runs[2]), int(runs[3]))
+    return hello_from_session(hello, unpack_session(body, HEADER_SIZE, end))
 
 
 def read_log(data, decoder="fast"):
@@ -96,7 +107,7 @@ def read_log(data, decoder="fast"):
         from .fastdecode import decode_log
 
         counters, session, neuron, tick, runs = decode_log(data)
-        hellos = [_hello_from_run(data, int(a), int(b)) for a, b in runs]
+        hellos = [_hello_from_runs(data, r) for r in runs]
         return SpikeLog(counters, session, neuron, tick, hellos)
     if decoder == "portable":
         counters, session, neuron, tick, hellos = portable.decode_log(data)

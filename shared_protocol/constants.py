@@ -14,7 +14,7 @@ except ImportError:  # CPython
 
 
 PROTOCOL_VERSION = const(1)  # major: frames of another major version are rejected
-PROTOCOL_MINOR = const(0)  # minor: additions a version-1 receiver may ignore
+PROTOCOL_MINOR = const(1)  # minor: additions a version-1 receiver may ignore (1: SESSION)
 
 # Frame types: the low nibble of a frame's first byte (the high nibble is the version).
 HELLO = const(0)
@@ -23,7 +23,8 @@ RAW = const(2)
 STATUS = const(3)
 COMMAND = const(4)
 ACK = const(5)
-FRAME_TYPE_NAMES = ("HELLO", "SPIKES", "RAW", "STATUS", "COMMAND", "ACK")
+SESSION = const(6)  # protocol 1.1: a session's parameters without its layout (SPEC 2.7)
+FRAME_TYPE_NAMES = ("HELLO", "SPIKES", "RAW", "STATUS", "COMMAND", "ACK", "SESSION")
 
 # Frame geometry.
 DELIMITER = const(0)  # ends every frame; never appears inside a COBS-encoded frame
@@ -51,6 +52,11 @@ SUBSET_FIELD_BITS = const(16)  # first neuron and neuron count, when a frame cov
 # HELLO fixed prefix (the rest of HELLO is variable-length, see messages.py).
 HELLO_FIXED_SIZE = const(23)
 MAX_DEVICE_ID = const(32)
+# The HELLO payload bytes that a SESSION frame repeats (session .. n_neurons) and where the
+# sample rate lies; the rest of the payload is the session's layout (SPEC 2.7).
+HELLO_PARAMETERS_SIZE = const(14)
+HELLO_RATE_OFFSET = const(18)
+SESSION_SIZE = const(20)
 
 # STATUS: these u32 counters in this order, then u8 n_sensors, then per sensor u8 state and
 # u16 fault count.

@@ -1,4 +1,4 @@
-"""Payload layouts of HELLO, RAW, STATUS, COMMAND and ACK (SPIKES is in spikes.py).
+"""Payload layouts of HELLO, SESSION, RAW, STATUS, COMMAND and ACK (SPIKES is in spikes.py).
 
 All integers little-endian. pack_* write into a caller's buffer at an offset and return the
 end offset; unpack_* read buf[start:end] and raise ValueError for anything malformed,
@@ -12,14 +12,20 @@ from .constants import (
     CMD_PING,
     COMMAND_ARG_FORMATS,
     HELLO_FIXED_SIZE,
+    HELLO_PARAMETERS_SIZE,
+    HELLO_RATE_OFFSET,
     MAX_DEVICE_ID,
+    MAX_PAYLOAD,
     MAX_WINDOW_TICKS,
     PROTOCOL_MINOR,
+    SESSION_SIZE,
     STATUS_COUNTERS,
     STATUS_FIXED_SIZE,
 )
+from .crc16 import crc16
 
 _HELLO_FIXED = "<HIIHHB3BIB"  # session .. id length; HELLO_FIXED_SIZE bytes
+_SESSION = "<HIIHHIH"  # SESSION_SIZE bytes
 _STATUS_FIXED = "<%dIB" % len(STATUS_COUNTERS)
 _RAW_HEADER = "<HBB"
 _ACK_HEADER = "<BBB"
@@ -172,6 +178,71 @@ def unpack_hello(buf, start, end):
         raw_channels,
         minor,
     )
+
+
+def layout_crc(buf, start, end):
+    """CRC-16 of a HELLO payload buf[start:end] without the bytes a SESSION frame repeats
+    (the parameters before HELLO_PARAMETERS_SIZE and the sample rate): the session's layout,
+    which names its sensors, neurons and raw columns (SPEC 2.7)."""
+    rate_end = start + HELLO_RATE_OFFSET + 4
+    crc = crc16(buf, start + HELLO_PARAMETERS_SIZE, start + HELLO_RATE_OFFSET)
+    return crc16(buf, rate_end, end, crc)
+
+
+def hello_layout_crc(hello):
+    buf = bytearray(MAX_PAYLOAD)
+    return layout_crc(buf, 0, pack_hello(hello, buf, 0))
+
+
+class Session:
+    """A session's parameters, as its HELLO gives them, and the CRC of that HELLO's layout
+    (layout_crc): short enough to survive a noisy line, and all a receiver that holds a
+    HELLO with that layout needs to start or follow the session."""
+
+    def __init__(self, session, now_ticks, tick_us, window_ticks, n_neurons, sample_rate_mhz,
+                 layout):  # fmt: skip
+        self.session = session
+        self.now_ticks = now_ticks
+        self.tick_us = tick_us
+        self.window_ticks = window_ticks
+        self.n_neurons = n_neurons
+        self.sample_rate_mhz = sample_rate_mhz
+        self.layout = layout
+
+    def __eq__(self, other):
+        return isinstance(other, Session) and self.__dict__ == other.__dict__
+
+
+def session_of(hello):
+    """The Session that abbreviates a Hello."""
+    return Session(hello.session, hello.now_ticks, hello.tick_us, hello.window_ticks,
+                   hello.n_neurons, hello.sample_rate_mhz, hello_layout_crc(hello))  # fmt: skip
+
+
+def hello_from_session(layout_hello, session):
+    """The Hello a Session stands for: layout_hello's layout with the session's parameters."""
+    h = layout_hello
+    return Hello(session.session, session.now_ticks, session.tick_us, session.window_ticks,
+                 h.firmware, session.sample_rate_mhz, h.device_id, h.sensors, h.neurons,
+                 h.raw_channels, h.protocol_minor)  # fmt: skip
+
+
+def pack_session(session, buf, offset):
+    s = session
+    struct.pack_into(_SESSION, buf, offset, s.session, s.now_ticks, s.tick_us,
+                     s.window_ticks, s.n_neurons, s.sample_rate_mhz, s.layout)  # fmt: skip
+    return offset + SESSION_SIZE
+
+
+def unpack_session(buf, start, end):
+    if end - start != SESSION_SIZE:
+        raise ValueError("SESSION length")
+    session = Session(*struct.unpack_from(_SESSION, buf, start))
+    if session.tick_us == 0:
+        raise ValueError("SESSION tick length is zero")
+    if session.window_ticks == 0 or session.window_ticks > MAX_WINDOW_TICKS:
+        raise ValueError("SESSION window out of range")
+    return session
 
 
 class Status:

@@ -8,7 +8,7 @@ from array import array
 
 from . import frames, messages, spikes
 from .compat import micropython, ptr8, ptr16
-from .constants import ACK, HEADER_SIZE, HELLO, MAX_WINDOW_TICKS, RAW, SPIKES, STATUS
+from .constants import ACK, HEADER_SIZE, HELLO, MAX_WINDOW_TICKS, RAW, SESSION, SPIKES, STATUS
 
 
 @micropython.viper
@@ -77,6 +77,7 @@ class FrameSender:
         self.seq = 0
         self.frames_sent = 0
         self.overflows = 0  # frames the port did not take whole
+        self.layout = 0  # layout CRC of the last HELLO sent, which SESSION frames name
         self._group_for_window = 0
         self._group = 0
 
@@ -124,7 +125,15 @@ class FrameSender:
                 return sent
 
     def send_hello(self, hello):
-        return self._send(HELLO, messages.pack_hello(hello, self.body, HEADER_SIZE))
+        end = messages.pack_hello(hello, self.body, HEADER_SIZE)
+        self.layout = messages.layout_crc(self.body, HEADER_SIZE, end)
+        return self._send(HELLO, end)
+
+    def send_session(self, session):
+        """A SESSION frame of `session` (messages.Session), naming the layout of the last
+        HELLO sent whatever session.layout holds."""
+        session.layout = self.layout
+        return self._send(SESSION, messages.pack_session(session, self.body, HEADER_SIZE))
 
     def send_status(self, status):
         return self._send(STATUS, messages.pack_status(status, self.body, HEADER_SIZE))

@@ -2,7 +2,10 @@
 
 A session starts with a HELLO whose session id differs from the current one (a boot or a
 reset of the device); its sequence numbers start afresh and it brings the tick length,
-window and neuron address map that SPIKES frames are read with. Frames carry the low 16 bits
+window and neuron address map that SPIKES frames are read with. A SESSION frame (protocol
+1.1) repeats a HELLO's parameters and names its layout by a CRC: with the layout of a HELLO
+received earlier it counts as that HELLO, so a reset is followed from a short frame that a
+noisy line lets through far more often than the long HELLO. Frames carry the low 16 bits
 of tick times; the decoder extends them to full tick counts by taking the value nearest to
 the last known time (from HELLO, STATUS or the previous SPIKES frame), which is exact while
 consecutive frames are less than 2**15 ticks apart (32 s at 1 ms ticks).
@@ -22,12 +25,22 @@ from .constants import (
     HELLO,
     RAW,
     SEQ_MODULO,
+    SESSION,
     SPIKES,
     STATUS,
     TIME_MODULO,
     UNCHECKED_MAX,
 )
-from .messages import unpack_ack, unpack_command, unpack_hello, unpack_raw, unpack_status
+from .messages import (
+    hello_from_session,
+    layout_crc,
+    unpack_ack,
+    unpack_command,
+    unpack_hello,
+    unpack_raw,
+    unpack_session,
+    unpack_status,
+)
 from .reader import FrameReader
 
 _TICK_MODULO = 1 << 32
@@ -46,6 +59,7 @@ class SessionDecoder:
 
     Calls the listener's methods, where it has them:
       on_hello(hello, new_session)     on_spikes(session_index, window_tick, neurons, ticks)
+      (on_hello also for a SESSION frame of a known layout, with the Hello it stands for)
       on_raw(session_index, ticks, values)   on_status(status)   on_ack(ack)
     Counters: see counters().
     """
@@ -63,7 +77,9 @@ class SessionDecoder:
         self.unknown_types = 0
         self.spike_frames_without_session = 0
         self.spikes = 0
-        self.by_type = [0, 0, 0, 0, 0, 0]
+        self.by_type = [0, 0, 0, 0, 0, 0, 0]
+        self._layout = None  # (layout CRC, Hello) of the last HELLO, whatever its session
+        self._session_id = None  # the current session's id, when known (from HELLO or SESSION)
         self._last_window = None  # window start of the session's last SPIKES frame
         self._unannounced = False  # the device restarted and its HELLO has not arrived yet
         # (seq, gap) of the frames since the last one whose time was checked (HELLO, or
@@ -81,7 +97,7 @@ class SessionDecoder:
             "spikes": self.spikes,
         }
         for name, count in zip(
-            ("hello", "spikes", "raw", "status", "command", "ack"), self.by_type
+            ("hello", "spikes", "raw", "status", "command", "ack", "session"), self.by_type
         ):
             c[name + "_frames"] = count
         return c
@@ -110,12 +126,20 @@ class SessionDecoder:
         if self._unchecked:
             self._unchecked = []
 
-    def _restarted(self, seq, gap):
-        """Time went backwards: the device restarted and its HELLO was lost (SPEC 1.5).
-        The new session began at seq 0; its frames seen so far are this one and the
-        unchecked ones just before it whose seqs rise to this one's. The gaps they were
-        charged against the old session are withdrawn, and the new session is charged the
-        seqs missing below this one. Wait for its HELLO."""
+    def _restarted(self, seq, gap, session_id=None):
+        """Time went backwards, or a SESSION of an unknown layout named a new session: the
+        device started a session whose HELLO was lost (SPEC 1.5). Charge its frames
+        (_began_at_zero) and wait for its HELLO. session_id: the new session's, if known."""
+        self._began_at_zero(seq, gap)
+        self.hello = None
+        self._unannounced = True
+        self._session_id = session_id
+
+    def _began_at_zero(self, seq, gap):
+        """A session that began at seq 0 shows first in the frame with this seq, charged
+        this gap against the session before. Its frames seen so far are this one and the
+        unchecked ones just before it whose seqs rise to this one's: the gaps they were
+        charged are withdrawn, and the seqs missing below this one are charged."""
         new = [(seq, gap)]
         for earlier, earlier_gap in reversed(self._unchecked):
             if earlier >= new[-1][0]:
@@ -131,8 +155,6 @@ class SessionDecoder:
                 self.frames_lost += frame_seq - expected
             expected = frame_seq + 1
         self._unchecked = []
-        self.hello = None
-        self._unannounced = True
 
     def frame(self, frame_type, seq, body, n):
         start = HEADER_SIZE
@@ -140,8 +162,11 @@ class SessionDecoder:
         if frame_type == HELLO:
             self._hello(seq, body, start, end)
             return
+        if frame_type == SESSION:
+            self._session(seq, body, start, end)
+            return
         gap = self._track_seq(seq)
-        if frame_type > ACK:
+        if frame_type > SESSION:
             self.unknown_types += 1
             self._unchecked_frame(seq, gap)
             return
@@ -173,22 +198,54 @@ class SessionDecoder:
             self._unchecked_frame(seq, self._track_seq(seq))
             return
         self.by_type[HELLO] += 1
-        self._checked_frame()
+        self._layout = (layout_crc(body, start, end), hello)
+        self._announced(seq, hello)
+
+    def _session(self, seq, body, start, end):
+        try:
+            session = unpack_session(body, start, end)
+        except ValueError:
+            self.malformed += 1
+            self._unchecked_frame(seq, self._track_seq(seq))
+            return
+        self.by_type[SESSION] += 1
+        held = self._layout
+        if held is not None and held[0] == session.layout:
+            if held[1].n_neurons == session.n_neurons:
+                self._announced(seq, hello_from_session(held[1], session))
+                return
+        # A layout this receiver does not hold: its session's frames cannot be read until
+        # its HELLO comes. Another id than the current session's shows a new session.
+        gap = self._track_seq(seq)
+        if self._session_id is not None and session.session != self._session_id:
+            self._restarted(seq, gap, session.session)
+            return
+        if self.hello is None:
+            self._unannounced = True
+        self._session_id = session.session
+        self._unchecked_frame(seq, gap)
+
+    def _announced(self, seq, hello):
+        """A HELLO, or a SESSION standing for one, parsed: start or follow its session."""
         new_session = self.hello is None or hello.session != self.hello.session
         if new_session:
+            if self._unannounced and self._session_id in (None, hello.session):
+                self._track_seq(seq)  # its seq numbers are being tracked already
+            elif self._unannounced or self.sessions:  # after another session: it began at 0
+                self._began_at_zero(seq, self._track_seq(seq))
+            else:  # the receiver joined mid-stream: the frames before it are not lost
+                self._expected_seq = (seq + 1) % SEQ_MODULO
+            self._unannounced = False
             self.sessions += 1
             self.session_index += 1
-            if self._unannounced:
-                self._track_seq(seq)  # its seq numbers are being tracked already
-                self._unannounced = False
-            else:
-                self._expected_seq = (seq + 1) % SEQ_MODULO
             self.tick = hello.now_ticks
             self._last_window = None
         else:
             self._track_seq(seq)
             self.tick = unwrap(self.tick, hello.now_ticks, _TICK_MODULO)
+        self._checked_frame()
         self.hello = hello
+        self._session_id = hello.session
         self._notify("on_hello", hello, new_session)
 
     def _spikes(self, seq, gap, body, start, end):

@@ -17,9 +17,13 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests"))
 
-from protocol_vectors import encode_spikes_payload, message_from_fields  # noqa: E402
+from protocol_vectors import (  # noqa: E402
+    SESSION_FIELDS,
+    encode_spikes_payload,
+    message_from_fields,
+)
 
-from shared_protocol import cobs, frames  # noqa: E402
+from shared_protocol import cobs, frames, messages  # noqa: E402
 from shared_protocol import constants as C  # noqa: E402
 from shared_protocol.crc16 import crc16  # noqa: E402
 from shared_protocol.session import decode_log  # noqa: E402
@@ -218,6 +222,14 @@ def frame_cases():
                 "fields": {"command": command, "args": args},
             }
         )
+    cases.append(
+        {
+            "name": "SESSION (protocol 1.1)",
+            "type": C.SESSION,
+            "seq": 1,
+            "fields": _session_fields(HELLO_FIELDS),
+        }  # fmt: skip
+    )
     cases.append({"name": "SPIKES, empty window", "type": C.SPIKES, "seq": 1, "payload": "0000"})
     cases.append(
         {
@@ -235,6 +247,15 @@ def frame_cases():
             case["payload"] = message_from_fields(case["type"], case["fields"]).hex()
         case["wire"] = frames.build(case["type"], case["seq"], bytes.fromhex(case["payload"])).hex()
     return cases
+
+
+def _session_fields(hello_fields, **changes):
+    """The fields of the SESSION frame that abbreviates the HELLO of hello_fields."""
+    hello = message_from_fields(C.HELLO, hello_fields)
+    fields = dict(hello_fields, n_neurons=len(hello_fields["neurons"]),
+                  layout=messages.layout_crc(hello, 0, len(hello)))  # fmt: skip
+    fields.update(changes)
+    return {name: fields[name] for name in SESSION_FIELDS}
 
 
 def _hello(session):
@@ -331,6 +352,36 @@ def stream_cases():
         + frames.build(C.SPIKES, 3, encode_spikes_payload(narrow))
     )  # fmt: skip
 
+    # Protocol 1.1, SPEC 2.7: SESSION frames. A reset whose HELLO (seq 0) is lost is followed
+    # from the SESSION after it, with the layout of the HELLO before the reset; one of an
+    # unknown layout ends the session until a HELLO; one of the current session moves its
+    # clock; a new session's first frame seen at seq 3 charges seqs 0..2 as lost.
+    def session_at(seq, **changes):
+        fields = _session_fields(dict(HELLO_FIELDS, now_ticks=1000), **changes)
+        return frames.build(C.SESSION, seq, message_from_fields(C.SESSION, fields))
+
+    followed = (
+        hello_a + s1 + s2 + session_at(1, session=2, now_ticks=5)
+        + frames.build(C.SPIKES, 2, _spikes(20, [[1, 4]]))
+    )  # fmt: skip
+    unknown_layout = (
+        hello_a + s1 + session_at(0, session=9, now_ticks=0, layout=0x1234)
+        + frames.build(C.SPIKES, 1, _spikes(0, [[0, 0]])) + hello_at(2, 9, 10)
+        + frames.build(C.SPIKES, 3, _spikes(20, [[2, 7]]))
+    )  # fmt: skip
+    current = hello_a + s1 + session_at(2, session=1, now_ticks=1030) + s3
+    late_hello = hello_a + s1 + s2 + hello_at(3, 2, 0) + frames.build(C.SPIKES, 4, _spikes(0, []))
+    session_first = (
+        session_at(5, session=1) + hello_at(9, 1, 1000) + frames.build(C.SPIKES, 10, _spikes(
+            1000, [[3, 1]]))
+    )  # fmt: skip
+    # Before any HELLO: two SESSION frames of unknown layout with different ids are a reset
+    # between them (seq 0 of the second session lost), and the HELLO of the second follows.
+    reset_before_hello = (
+        session_at(5, session=1, layout=0x1234) + session_at(1, session=2, layout=0x1234)
+        + hello_at(2, 2, 1000) + frames.build(C.SPIKES, 3, _spikes(1000, [[1, 1]]))
+    )  # fmt: skip
+
     streams = [
         ("clean", clean),
         ("bit flip in a SPIKES frame", bytes(flipped)),
@@ -360,6 +411,12 @@ def stream_cases():
             frames.build(C.SPIKES, 0, b"\x01") + hello_a + s1,
         ),
         ("a run past MAX_ENCODED at the end of the log", clean + b"\x55" * 600),
+        ("a reset followed from its SESSION frame (1.1)", followed),
+        ("a SESSION frame of an unknown layout (1.1)", unknown_layout),
+        ("a SESSION frame of the current session (1.1)", current),
+        ("a new session first seen at seq 3", late_hello),
+        ("a SESSION frame before any HELLO (1.1)", session_first),
+        ("a reset seen in SESSION frames before any HELLO (1.1)", reset_before_hello),
     ]
     cases = []
     for name, wire in streams:

@@ -11,7 +11,16 @@ from array import array
 from binascii import hexlify, unhexlify
 
 from shared_protocol import cobs, frames, messages, spikes
-from shared_protocol.constants import ACK, COMMAND, HEADER_SIZE, HELLO, RAW, STATUS, STATUS_COUNTERS
+from shared_protocol.constants import (
+    ACK,
+    COMMAND,
+    HEADER_SIZE,
+    HELLO,
+    RAW,
+    SESSION,
+    STATUS,
+    STATUS_COUNTERS,
+)
 from shared_protocol.crc16 import crc16
 from shared_protocol.reader import FrameReader
 from shared_protocol.session import SessionDecoder
@@ -25,9 +34,13 @@ def hexstr(data):
 
 # --- messages <-> JSON fields ---------------------------------------------------------
 
+SESSION_FIELDS = ("session", "now_ticks", "tick_us", "window_ticks", "n_neurons",
+                  "sample_rate_mhz", "layout")  # fmt: skip
+
 
 def message_from_fields(frame_type, f):
-    """Build the payload bytes of a HELLO/STATUS/RAW/COMMAND/ACK from its JSON fields."""
+    """Build the payload bytes of a HELLO/SESSION/STATUS/RAW/COMMAND/ACK from its JSON
+    fields."""
     buf = bytearray(600)
     if frame_type == HELLO:
         hello = messages.Hello(
@@ -44,6 +57,9 @@ def message_from_fields(frame_type, f):
             f["protocol_minor"],
         )
         end = messages.pack_hello(hello, buf, 0)
+    elif frame_type == SESSION:
+        session = messages.Session(*[f[name] for name in SESSION_FIELDS])
+        end = messages.pack_session(session, buf, 0)
     elif frame_type == STATUS:
         counters = {name: f[name] for name in STATUS_COUNTERS}
         status = messages.Status([tuple(s) for s in f["sensors"]], **counters)
@@ -81,6 +97,9 @@ def fields_of(frame_type, payload):
             "raw_channels": [list(r) for r in h.raw_channels],
             "protocol_minor": h.protocol_minor,
         }
+    if frame_type == SESSION:
+        session = messages.unpack_session(payload, 0, n)
+        return {name: getattr(session, name) for name in SESSION_FIELDS}
     if frame_type == STATUS:
         s = messages.unpack_status(payload, 0, n)
         fields = {name: getattr(s, name) for name in STATUS_COUNTERS}

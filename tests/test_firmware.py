@@ -133,12 +133,15 @@ def test_encoder_hot_path_allocates_nothing(firmware_check):
 # SHA-256 of every byte the firmware writes in N sample steps on the benchmark's fake bus
 # (seed 1), recorded from the firmware before its hot path was rewritten for speed
 # (commit f9654d3): the same digest is the same frames, spikes and spike times. 416.666 Hz
-# is the highest rate the five-sensor hand accepts (app.Device.max_rate_mhz).
+# is the highest rate the five-sensor hand accepts (app.Device.max_rate_mhz). The three
+# runs at another rate than the default were re-recorded with protocol 1.1: the rate change
+# now sends a SESSION frame after its HELLO, so every later frame's seq is one higher; with
+# that seq taken back, the old digests came out again.
 WIRE_DIGESTS = {
     (150_000, 3000): "947d95778a260baf470587526d768fb61da540b4e7548631986f721d475b734b",
-    (416_666, 3000): "8d52e5477dba76451a68ad77e15ef0f73d95c3e80fe62093e98e564df908e35a",
-    (37_000, 1000): "f8ef73f789c689744d3e9b26ec8641b5fcb7c49ec733ea8050fbaf67b517e679",
-    (1_000, 60): "4b631446519b570d22945361711f2fb87be99f8c8232ee77a90a47f21c021d95",
+    (416_666, 3000): "dbf4ff67f2ffc7e30c1de5b09f032da783f7c9a64506bd035c7044a882aaa55d",
+    (37_000, 1000): "ebc0ba9dfa2500f90cd113410d979b7bf095f5d925b0e69e1fb96bf6e47960fa",
+    (1_000, 60): "334305b193e7f75f2111461373263818224feecd6a856f781b58638ac66b545d",
 }
 
 

@@ -10,13 +10,14 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from neurohand.bench.protocol import encode_log, reference_workload, windows_of
+from neurohand.bench.protocol import encode_log, reference_workload, stretch_hello, windows_of
 from neurohand.spikelog import read_log
 from shared_protocol import cobs, frames
 from shared_protocol import constants as C
 from shared_protocol.crc16 import crc16
-from shared_protocol.messages import Ack, Status, pack_ack, pack_status
+from shared_protocol.messages import Ack, Status, pack_ack, pack_status, session_of
 from shared_protocol.reader import FrameReader
+from shared_protocol.sender import FrameSender, SpikeWindow
 
 FUZZ = settings(
     max_examples=200, deadline=None, derandomize=True,
@@ -31,7 +32,34 @@ def _clean_log():
     ack = frames.build(C.ACK, 0, bytes(extra[: pack_ack(Ack(3, C.CMD_PING, 0, 9, 99), extra, 0)]))
     status = Status([(0, 1)] * 5, now_ticks=1000, samples=1, spikes=2, frames=3)
     st_frame = frames.build(C.STATUS, 0, bytes(extra[: pack_status(status, extra, 0)]))
-    return log + ack + st_frame
+    return log + ack + st_frame + _sessions_after_resets(windows_of(raster, 20)[:8])
+
+
+def _sessions_after_resets(windows):
+    """Protocol 1.1: a reset whose HELLO is lost, followed from its SESSION frames alone,
+    then one with another layout, whose SESSION the receiver cannot place until its HELLO."""
+    log = bytearray()
+    sender = FrameSender(lambda buf, n: log.extend(buf[:n]))
+    spike_window = SpikeWindow(10, 20)
+    second = stretch_hello(5, 1000, 20, session=2)
+    third = stretch_hello(4, 1000, 20, session=3)
+    for hello, neurons in ((second, 10), (third, 8)):
+        sender.seq = 0
+        sender.send_hello(hello)
+        del log[len(log) - sender.wire.index(0) - 1 :]  # the HELLO is lost
+        sender.send_session(session_of(hello))
+        for index, spikes in enumerate(windows):
+            spike_window.clear()
+            for offset, neuron in spikes:
+                if neuron < neurons:
+                    spike_window.add(neuron, offset)
+            spike_window.n_neurons = neurons
+            sender.send_spikes(index * 20, spike_window)
+            spike_window.n_neurons = 10
+            if index == 2:
+                sender.send_hello(hello)
+                sender.send_session(session_of(hello))
+    return bytes(log)
 
 
 CLEAN = _clean_log()

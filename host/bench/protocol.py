@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from shared_protocol.constants import DEFAULT_TICK_US, DEFAULT_WINDOW_TICKS, SENSOR_BENDLABS_1AXIS
-from shared_protocol.messages import Hello, Status
+from shared_protocol.messages import Hello, Session, Status
 from shared_protocol.sender import FrameSender, SpikeWindow
 
 from .. import micropython_port
@@ -92,6 +92,8 @@ def encode_log(windows, n_neurons, tick_us, window, status_every_s=None, hello=T
             sender.send_status(
                 Status([(0, 0)] * (n_neurons // 2), now_ticks=now, frames=sender.frames_sent)
             )
+            if hello:  # the firmware sends its SESSION frame with every STATUS
+                sender.send_session(Session(1, now, tick_us, window, n_neurons, 150000, 0))
     return bytes(log), spike_bytes
 
 

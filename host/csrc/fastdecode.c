@@ -13,7 +13,7 @@ typedef struct {
     int64_t version_errors, resyncs, bytes_discarded, pending_bytes;
     int64_t sessions, sequence_gaps, frames_lost, malformed, unknown_types;
     int64_t spike_frames_without_session, spikes;
-    int64_t by_type[6];
+    int64_t by_type[7];
 } nh_counters;
 
 typedef struct {
@@ -21,11 +21,16 @@ typedef struct {
     uint32_t session_id;
     int32_t n_neurons, window;
     int64_t tick;
+    int have_layout;          /* a HELLO has been parsed: the layout SESSION frames name */
+    uint32_t layout_crc;
+    int32_t layout_neurons;
+    int64_t layout_run[2];    /* offsets in data of the run holding that HELLO */
     int32_t expected_seq;
     int32_t session_index;
     int have_window;     /* a SPIKES frame of this session has been read */
     int64_t last_window; /* its window start */
     int unannounced;     /* the device restarted and its HELLO has not arrived yet */
+    int32_t known_id;    /* the current session's id when known (HELLO or SESSION), else -1 */
     /* (seq, gap) of the frames since the last one whose time was checked */
     int32_t unchecked_seq[NH_UNCHECKED_MAX], unchecked_gap[NH_UNCHECKED_MAX];
     int n_unchecked;
@@ -42,8 +47,7 @@ static void crc_init(uint16_t table[256]) {
     }
 }
 
-static uint16_t crc16(const uint16_t table[256], const uint8_t *p, int64_t n) {
-    uint16_t crc = 0xFFFF;
+static uint16_t crc16(const uint16_t table[256], const uint8_t *p, int64_t n, uint16_t crc) {
     for (int64_t i = 0; i < n; i++)
         crc = (uint16_t)((crc << 8) ^ table[(crc >> 8) ^ p[i]]);
     return crc;
@@ -234,10 +238,11 @@ static void unchecked(nh_session *s, uint32_t seq, int32_t gap) {
     s->n_unchecked++;
 }
 
-/* Time went backwards: the device restarted and its HELLO was lost (see session.py). The
- * new session's frames seen so far: this one and the unchecked ones before it whose seqs
- * rise to it. Their gaps are withdrawn; the seqs missing below this one are charged. */
-static void restarted(nh_session *s, nh_counters *c, uint32_t seq, int32_t gap) {
+/* A session that began at seq 0 shows first in the frame with this seq, charged this gap
+ * against the session before (see session.py _began_at_zero): its frames seen so far are
+ * this one and the unchecked ones before it whose seqs rise to it. Their gaps are withdrawn;
+ * the seqs missing below this one are charged. */
+static void began_at_zero(nh_session *s, nh_counters *c, uint32_t seq, int32_t gap) {
     int first = s->n_unchecked;
     int32_t next = (int32_t)seq;
     while (first > 0 && s->unchecked_seq[first - 1] < next) next = s->unchecked_seq[--first];
@@ -250,8 +255,55 @@ static void restarted(nh_session *s, nh_counters *c, uint32_t seq, int32_t gap) 
         expected = frame_seq + 1;
     }
     s->n_unchecked = 0;
+}
+
+/* Time went backwards, or a SESSION of an unknown layout named a new session: a session
+ * whose HELLO was lost has begun. Wait for its HELLO. id: the new session's, or -1. */
+static void restarted(nh_session *s, nh_counters *c, uint32_t seq, int32_t gap, int32_t id) {
+    began_at_zero(s, c, seq, gap);
     s->have_hello = 0;
     s->unannounced = 1;
+    s->known_id = id;
+}
+
+/* A HELLO, or a SESSION standing for one, parsed (session.py _announced). p: the first
+ * HELLO_PARAMETERS_SIZE bytes, which HELLO and SESSION share; runs: where the HELLO giving
+ * the layout and the SESSION (-1 for none) lie in data. 0, or -2 out of capacity. */
+static int announced(nh_session *s, nh_counters *c, uint32_t seq, const uint8_t *p,
+                     const int64_t runs[4], int64_t *hello_runs, int64_t hello_capacity) {
+    uint32_t sid = le16(p);
+    if (!s->have_hello || sid != s->session_id) {
+        if (s->session_index + 1 >= hello_capacity) return -2;
+        if (s->unannounced && (s->known_id < 0 || (uint32_t)s->known_id == sid)) {
+            track_seq(s, c, seq);
+        } else if (s->unannounced || c->sessions) {
+            began_at_zero(s, c, seq, track_seq(s, c, seq));
+        } else {
+            s->expected_seq = (int32_t)((seq + 1) % NH_SEQ_MODULO);
+        }
+        s->unannounced = 0;
+        c->sessions++;
+        s->session_index++;
+        memcpy(hello_runs + 4 * s->session_index, runs, 4 * sizeof(int64_t));
+        s->tick = le32(p + 2);
+        s->have_window = 0;
+    } else {
+        track_seq(s, c, seq);
+        s->tick = unwrap(s->tick, le32(p + 2), 1ll << 32);
+    }
+    s->n_unchecked = 0;
+    s->have_hello = 1;
+    s->session_id = sid;
+    s->known_id = (int32_t)sid;
+    s->window = (int32_t)le16(p + 10);
+    s->n_neurons = (int32_t)le16(p + 12);
+    return 0;
+}
+
+static int session_valid(const uint8_t *p, int64_t n) {
+    if (n != NH_SESSION_SIZE) return 0;
+    uint32_t window = le16(p + 10);
+    return le32(p + 6) != 0 && window != 0 && window <= NH_MAX_WINDOW_TICKS;
 }
 
 static int payload_valid(int type, const uint8_t *p, int64_t n) {
@@ -268,8 +320,9 @@ static int payload_valid(int type, const uint8_t *p, int64_t n) {
 }
 
 /* Returns the number of spikes, -1 when `capacity` spikes do not suffice, -2 when
- * `hello_capacity` sessions do not. hello_runs[2 k], [2 k + 1]: start and end offset in
- * data of the run holding the HELLO that opened session k (for the caller to parse). */
+ * `hello_capacity` sessions do not. hello_runs[4 k .. 4 k + 3]: start and end offset in
+ * data of the run holding the HELLO that gave session k its layout, and of the run holding
+ * the SESSION frame that opened it (-1, -1 when the HELLO did), for the caller to parse. */
 int64_t nh_decode_log(const uint8_t *data, int64_t n, int32_t *session, int32_t *neuron,
                       int64_t *tick, int64_t capacity, int64_t *hello_runs,
                       int64_t hello_capacity, nh_counters *c) {
@@ -280,6 +333,7 @@ int64_t nh_decode_log(const uint8_t *data, int64_t n, int32_t *session, int32_t 
     nh_session s = {0};
     s.expected_seq = -1;
     s.session_index = -1;
+    s.known_id = -1;
     int64_t cursor = 0, i = 0;
     while (i < n) {
         const uint8_t *hit = memchr(data + i, 0, (size_t)(n - i));
@@ -307,7 +361,7 @@ int64_t nh_decode_log(const uint8_t *data, int64_t n, int32_t *session, int32_t 
             c->oversize_frames++; c->resyncs++; c->bytes_discarded += len; continue;
         }
         int64_t end = size - NH_CRC_SIZE;
-        if (crc16(crc_table, body, end) != le16(body + end)) {
+        if (crc16(crc_table, body, end, 0xFFFF) != le16(body + end)) {
             c->crc_errors++; c->resyncs++; c->bytes_discarded += len; continue;
         }
         if ((body[0] >> 4) != NH_PROTOCOL_VERSION) {
@@ -318,41 +372,47 @@ int64_t nh_decode_log(const uint8_t *data, int64_t n, int32_t *session, int32_t 
         uint32_t seq = body[1];
         const uint8_t *p = body + NH_HEADER_SIZE;
         int64_t plen = end - NH_HEADER_SIZE;
-        if (type == NH_HELLO) {
-            if (!hello_valid(p, plen)) {
+        if (type == NH_HELLO || type == NH_SESSION) {
+            int valid = type == NH_HELLO ? hello_valid(p, plen) : session_valid(p, plen);
+            if (!valid) {
                 c->malformed++;
                 unchecked(&s, seq, track_seq(&s, c, seq));
                 continue;
             }
-            c->by_type[NH_HELLO]++;
-            s.n_unchecked = 0;
-            uint32_t sid = le16(p);
-            if (!s.have_hello || sid != s.session_id) {
-                if (s.session_index + 1 >= hello_capacity) return -2;
-                c->sessions++;
-                s.session_index++;
-                hello_runs[2 * s.session_index] = run_start;
-                hello_runs[2 * s.session_index + 1] = j;
-                if (s.unannounced) {
-                    track_seq(&s, c, seq);
-                    s.unannounced = 0;
+            c->by_type[type]++;
+            int64_t runs[4] = {run_start, j, -1, -1};
+            if (type == NH_HELLO) {
+                uint16_t crc = crc16(crc_table, p + NH_HELLO_PARAMETERS_SIZE,
+                                     NH_HELLO_RATE_OFFSET - NH_HELLO_PARAMETERS_SIZE, 0xFFFF);
+                s.layout_crc = crc16(crc_table, p + NH_HELLO_RATE_OFFSET + 4,
+                                     plen - NH_HELLO_RATE_OFFSET - 4, crc);
+                s.layout_neurons = (int32_t)le16(p + 12);
+                s.layout_run[0] = run_start;
+                s.layout_run[1] = j;
+                s.have_layout = 1;
+            } else if (s.have_layout && le16(p + 18) == s.layout_crc &&
+                       (int32_t)le16(p + 12) == s.layout_neurons) {
+                runs[0] = s.layout_run[0];
+                runs[1] = s.layout_run[1];
+                runs[2] = run_start;
+                runs[3] = j;
+            } else { /* a layout not held: the session's frames wait for its HELLO */
+                int32_t gap = track_seq(&s, c, seq);
+                int32_t sid = (int32_t)le16(p);
+                if (s.known_id >= 0 && sid != s.known_id) {
+                    restarted(&s, c, seq, gap, sid);
                 } else {
-                    s.expected_seq = (int32_t)((seq + 1) % NH_SEQ_MODULO);
+                    if (!s.have_hello) s.unannounced = 1;
+                    s.known_id = sid;
+                    unchecked(&s, seq, gap);
                 }
-                s.tick = le32(p + 2);
-                s.have_window = 0;
-            } else {
-                track_seq(&s, c, seq);
-                s.tick = unwrap(s.tick, le32(p + 2), 1ll << 32);
+                continue;
             }
-            s.have_hello = 1;
-            s.session_id = sid;
-            s.window = (int32_t)le16(p + 10);
-            s.n_neurons = (int32_t)le16(p + 12);
+            if (announced(&s, c, seq, p, runs, hello_runs, hello_capacity) < 0) return -2;
             continue;
         }
         int32_t gap = track_seq(&s, c, seq);
-        if (type > NH_ACK) { c->unknown_types++; unchecked(&s, seq, gap); continue; }
+        if (type > NH_SESSION) { c->unknown_types++; unchecked(&s, seq, gap); continue; }
         if (type == NH_SPIKES) {
             if (!s.have_hello) {
                 c->spike_frames_without_session++;
@@ -364,7 +424,7 @@ int64_t nh_decode_log(const uint8_t *data, int64_t n, int32_t *session, int32_t 
             if (r < 0) return -1;
             if (r == 0) { c->malformed++; unchecked(&s, seq, gap); continue; }
             if (r == 2) {
-                restarted(&s, c, seq, gap);
+                restarted(&s, c, seq, gap, -1);
                 c->spike_frames_without_session++;
                 continue;
             }
@@ -377,7 +437,7 @@ int64_t nh_decode_log(const uint8_t *data, int64_t n, int32_t *session, int32_t 
         c->by_type[type]++;
         if (type == NH_STATUS && s.have_hello) {
             int64_t now = unwrap(s.tick, le32(p), 1ll << 32);
-            if (s.have_window && now < s.last_window) restarted(&s, c, seq, gap);
+            if (s.have_window && now < s.last_window) restarted(&s, c, seq, gap, -1);
             else { s.n_unchecked = 0; s.tick = now; }
         } else {
             unchecked(&s, seq, gap);
