@@ -7,6 +7,7 @@ the line damaged it), and the simulated crystal's clock record.
 """
 
 import json
+import os
 import struct
 import tempfile
 import time
@@ -171,6 +172,27 @@ def _true_time_s(clock, due_us, session_us):
     return (clock["boot_true_us"] + elapsed) * 1e-6
 
 
+MEMORY_EVERY_S = 5.0
+
+
+def _rss_mb(pid="self"):
+    """Resident memory of a process in MiB (Linux /proc); None where it cannot be read."""
+    try:
+        with open("/proc/%s/statm" % pid) as f:
+            return round(int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20, 1)
+    except (OSError, ValueError, IndexError):
+        return None
+
+
+def _memory_summary(samples):
+    """{first, last, max} of each process's resident MiB over the run's samples."""
+    out = {}
+    for name in ("host", "device"):
+        values = [s[name] for s in samples if s[name] is not None]
+        out[name] = {"first": values[0], "last": values[-1], "max": max(values)} if values else None
+    return out
+
+
 def run_hil(duration=60.0, interpreter="micropython", faults="", seed=1, baud=921600,
             drift_ppm=25, progress=None, record_dir=None):  # fmt: skip
     """Run the HIL for `duration` seconds; returns the scorecard dict. ValueError for a bad
@@ -193,6 +215,7 @@ def run_hil(duration=60.0, interpreter="micropython", faults="", seed=1, baud=92
         device.start()
         resets = list(plan.reset_at)
         last_bytes, quiet_since = 0, time.monotonic()
+        memory, memory_at = [], MEMORY_EVERY_S
         try:
             while True:
                 now_s = time.monotonic() - t0_us * 1e-6
@@ -209,6 +232,10 @@ def run_hil(duration=60.0, interpreter="micropython", faults="", seed=1, baud=92
                 elif time.monotonic() - quiet_since > 2.5 and device.process is not None:
                     device.reset()
                     quiet_since = time.monotonic()
+                if now_s >= memory_at:  # memory over the run: a leak shows as growth
+                    memory_at += MEMORY_EVERY_S
+                    pid = device.process.pid if device.process is not None else None
+                    memory.append({"host": _rss_mb(), "device": pid and _rss_mb(pid)})
                 if progress is not None:
                     progress(now_s)
                 time.sleep(0.05)
@@ -221,9 +248,12 @@ def run_hil(duration=60.0, interpreter="micropython", faults="", seed=1, baud=92
             line.close()
         if record_dir is not None:
             _keep(work, line, Path(record_dir))
-        return _score(
+        card = _score(
             work, device, line, receiver, batches, plan, interpreter, duration, drift_ppm, t0_us
         )
+        card["memory_mb"] = _memory_summary(memory)
+        card["receiver_counters"] = receiver.counters()
+        return card
 
 
 def _keep(work, line, out):
