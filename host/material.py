@@ -29,6 +29,7 @@ from sklearn.pipeline import make_pipeline
 from sklearn.preprocessing import FunctionTransformer, StandardScaler
 from sklearn.svm import SVC
 
+from .atomicfile import writing
 from .encoders.currents import thermo_current
 from .encoders.differentiator import differentiate
 from .encoders.izhikevich import RA, simulate
@@ -185,5 +186,6 @@ def plot_features(rows, labels, materials, out_path, seed=0):
     ax.set_ylabel("log10 MISI of the differentiator (ms)")
     ax.legend()
     fig.tight_layout()
-    fig.savefig(out_path, dpi=120)
+    with writing(out_path):
+        fig.savefig(out_path, dpi=120)
     plt.close(fig)

@@ -8,6 +8,7 @@ matplotlib.use("Agg")  # files only: no display needed
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from .atomicfile import writing
 from .encoders.hand import encode_trial  # noqa: E402
 from .encoders.spindle import encode_stretch  # noqa: E402
 from .encoders.trial import hand_streams, stretch_lengths  # noqa: E402
@@ -87,5 +88,6 @@ def plot_trial(trial, out_path, title=None):
     raster.set_xlabel("time (s)")
     fig.suptitle(title or ", ".join("%s %s" % kv for kv in trial.labels.items() if kv[1]))
     fig.tight_layout()
-    fig.savefig(out_path, dpi=120)
+    with writing(out_path):
+        fig.savefig(out_path, dpi=120)
     plt.close(fig)

@@ -31,6 +31,7 @@ from shared_protocol.constants import (
 from shared_protocol.reader import FrameReader
 from shared_protocol.session import SessionDecoder
 
+from .atomicfile import WriteError
 from .clock import ClockAlignment
 from .serial_link import Delivery, ReaderThread, StreamProtocol
 
@@ -100,7 +101,9 @@ class Receiver:
         self.stats = ReceiverStats()
         self.alignment = ClockAlignment()
         self.hello = None
+        self._record_path = record
         self._record = open(record, "ab") if record else None
+        self.record_error = None  # WriteError: the log could not be written (a full disk)
         self._delivery = Delivery(on_batch, queue_size)
         self._on_raw = on_raw
         self._decoder = SessionDecoder(self)
@@ -132,9 +135,15 @@ class Receiver:
         if self._keeper is not None:
             self._keeper.join(timeout=5)
         self._close_port()
-        if self._record is not None:
-            self._record.close()
-            self._record = None
+        self._close_record()
+
+    def _close_record(self):
+        record, self._record = self._record, None
+        if record is not None:
+            try:
+                record.close()
+            except OSError:  # what could not be flushed is what record_error reports
+                pass
 
     def __enter__(self):
         return self.start()
@@ -238,8 +247,12 @@ class Receiver:
     def _on_bytes(self, data):
         self._arrival = self.clock()
         if self._record is not None:
-            self._record.write(data)
-            self._record.flush()  # every read reaches the file: a kill loses at most this one
+            try:
+                self._record.write(data)
+                self._record.flush()  # every read reaches the file: a kill loses at most this one
+            except OSError as error:  # recording stops; receiving goes on, and says why
+                self.record_error = WriteError.of(self._record_path, error)
+                self._close_record()
         with self._lock:
             self._reader.feed(data)
 

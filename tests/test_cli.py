@@ -49,7 +49,7 @@ def test_decode_json(clean_log, capsys):
         "spikes_per_neuron",
     ):
         assert key in summary
-    assert summary["crc_errors"] == 0 and summary["sessions"] == 1
+    assert summary["crc_errors"] == 0 and summary["sessions"] == 3  # two resets (test_fuzz)
     assert sum(row["spikes"] for row in summary["spikes_per_neuron"]) == summary["spikes"]
     assert {row["afferent"] for row in summary["spikes_per_neuron"]} == {"Ia", "II"}
 

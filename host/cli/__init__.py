@@ -12,6 +12,7 @@ import sys
 import threading
 
 from .. import __version__
+from ..atomicfile import WriteError
 from .common import CliError
 
 # command name -> its module, in the order of the help
@@ -52,7 +53,7 @@ def main(argv=None):
     previous = _sigterm_as_interrupt()
     try:
         return args.func(args) or 0
-    except CliError as error:
+    except (CliError, WriteError) as error:  # WriteError: a failed write (a full disk)
         print("neurohand %s: error: %s" % (args.command, error), file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -6,9 +6,19 @@ from pathlib import Path
 
 from tqdm import tqdm
 
+from ..atomicfile import WriteError
+
 
 class CliError(Exception):
     """A user mistake or an unusable input: reported as one line, exit status 2."""
+
+
+def cannot_write(where, error):
+    """The CliError of a failed write (an OSError): a WriteError names its own file (a trial
+    inside a dataset folder, say); any other is named after `where`, the output given."""
+    if isinstance(error, WriteError):
+        return CliError(str(error))
+    return CliError("cannot write %s: %s" % (error.filename or where, error.strerror or error))
 
 
 # Spike bins: no finer than the encoders' 1 ms step, no wider than a second.

@@ -9,15 +9,15 @@ every other file of the folder (a README, a licence) copied into both.
 """
 
 import argparse
-import shutil
 from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
 
+from ..atomicfile import copy_file
 from ..dataset import DatasetError, open_dataset
 from ..dataset.manifest import MANIFEST, write_manifest
-from .common import CliError, print_json
+from .common import CliError, cannot_write, print_json
 
 
 def register(subparsers):
@@ -147,10 +147,10 @@ def _write_part(dataset, indices, out, extras, args):
     try:
         out.mkdir(parents=True, exist_ok=True)
         for path in extras + [dataset.path / dataset.entries[i]["file"] for i in indices]:
-            shutil.copy2(path, out / path.name)
+            copy_file(path, out / path.name)
         write_manifest(out, manifest)
     except OSError as error:
-        raise CliError("cannot write %s: %s" % (out, error.strerror or error)) from None
+        raise cannot_write(out, error) from None
 
 
 def _counts(samples):

@@ -3,7 +3,7 @@
 from pathlib import Path
 
 from ..spikelog import read_log
-from .common import CliError, print_json
+from .common import CliError, cannot_write, print_json
 
 
 def register(subparsers):
@@ -35,7 +35,7 @@ def run(args):
         try:
             log.save_npz(args.out)
         except OSError as error:
-            raise CliError("cannot write %s: %s" % (args.out, error.strerror or error)) from None
+            raise cannot_write(args.out, error) from None
     summary = log.summary()
     if args.json:
         print_json(summary)

@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..atomicfile import writing
 from ..dataset import DatasetError, open_dataset
 from ..live.timeline import time_to_stable, timeline
 from ..training import modelfile
@@ -235,7 +236,8 @@ def _plot_timelines(path, trials, lines, result, classes):
                   "dash-dot: final decision)", fontsize=7)  # fmt: skip
     fig.supylabel("confidence (green: the true class)", fontsize=7)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    with writing(path):
+        fig.savefig(path, dpi=110)
     plt.close(fig)
 
 
@@ -260,7 +262,8 @@ def _report(out, result, runner, model, lines, policy):
         ax.set_title("live trial %d: the SNN's input spikes (%g ms bins)"
                      % (len(inputs), model["inputs"]["bin_ms"]))  # fmt: skip
         fig.tight_layout()
-        fig.savefig(out / "raster.png", dpi=110)
+        with writing(out / "raster.png"):
+            fig.savefig(out / "raster.png", dpi=110)
         plt.close(fig)
         figures.append("raster.png")
     classes = model["classes"]
@@ -275,7 +278,8 @@ def _report(out, result, runner, model, lines, policy):
     ax.set_xlabel("predicted")
     ax.set_ylabel("true")
     fig.tight_layout()
-    fig.savefig(out / "confusion.png", dpi=110)
+    with writing(out / "confusion.png"):
+        fig.savefig(out / "confusion.png", dpi=110)
     plt.close(fig)
     figures.append("confusion.png")
     policy_text = (
@@ -296,4 +300,5 @@ def _report(out, result, runner, model, lines, policy):
                     % (k + 1, p["true"], p["predicted"], p["confidence"], p["latency_ms"],
                        "-" if stable is None else "%.2f" % stable))  # fmt: skip
     text += [""] + ["![%s](%s)" % (f, f) for f in figures]
-    (out / "report.md").write_text("\n".join(text) + "\n")
+    with writing(out / "report.md"):
+        (out / "report.md").write_text("\n".join(text) + "\n")

@@ -7,7 +7,7 @@ from tqdm import tqdm
 from ..dataset import DatasetError, open_dataset
 from ..dataset.spikes import describe, save_spikes
 from ..encoders.batch import encode_dataset
-from .common import CliError, check_bin_ms, output_path, print_json
+from .common import CliError, cannot_write, check_bin_ms, output_path, print_json
 
 
 def register(subparsers):
@@ -37,6 +37,6 @@ def run(args):
     try:
         save_spikes(args.out, tensor)
     except OSError as error:
-        raise CliError("cannot write %s: %s" % (args.out, error.strerror or error)) from None
+        raise cannot_write(args.out, error) from None
     print_json(describe(tensor))
     return 0

@@ -13,6 +13,7 @@ import sys
 from tqdm import tqdm
 
 from .. import __version__
+from ..atomicfile import writing
 from ..dataset import DatasetError
 from ..training import engines
 from ..training.data import DEFAULT_BIN_MS, TASKS
@@ -20,7 +21,7 @@ from ..training.evaluate import evaluate
 from ..training.networks import MODEL_KINDS
 from ..training.report import write_report
 from ..training.runstore import RunStore, StoreError, data_hash
-from .common import CliError, LazyBar, output_path
+from .common import CliError, LazyBar, cannot_write, output_path
 from .train import (
     add_training_arguments,
     check_training_arguments,
@@ -171,12 +172,13 @@ def run(args):
         if args.json == "-":
             print(text)
         elif args.json:
-            with open(args.json, "w") as f:
+            with writing(args.json), open(args.json, "w") as f:
                 f.write(text + "\n")
         if args.report:
-            write_report(results, args.report, "Data: `%s`." % args.data)
+            with writing(args.report):
+                write_report(results, args.report, "Data: `%s`." % args.data)
     except OSError as error:
-        raise CliError("cannot write: %s" % error) from None
+        raise cannot_write(args.out or args.json or args.report, error) from None
     if args.json != "-":
         _print_tables(results)
     return 0

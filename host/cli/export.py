@@ -3,7 +3,7 @@ nodes; see neurohand.snn.nir_export for the time-step convention and the delays)
 
 from ..snn.nir_export import SNNTORCH_DT, export_nir
 from ..training import modelfile
-from .common import CliError, output_path
+from .common import CliError, cannot_write, output_path
 
 
 def register(subparsers):
@@ -51,7 +51,7 @@ def run(args):
     except RuntimeError as error:
         raise CliError(str(error)) from None
     except OSError as error:
-        raise CliError("cannot write %s: %s" % (args.nir, error)) from None
+        raise cannot_write(args.nir, error) from None
     print(
         "wrote %s: %d blocks, dt %g s%s"
         % (args.nir, len(classifier.network_.blocks), dt, ", with delays" if args.delays else "")

@@ -10,7 +10,7 @@ import importlib
 
 from ..dataset import DatasetError
 from ..importers import FORMATS
-from .common import CliError
+from .common import CliError, cannot_write
 
 
 def register(subparsers):
@@ -43,8 +43,7 @@ def _runner(module):
         except DatasetError as error:
             raise CliError(str(error)) from None
         except OSError as error:
-            where = error.filename or args.out
-            raise CliError("cannot write %s: %s" % (where, error.strerror or error)) from None
+            raise cannot_write(args.out, error) from None
         _print_summary(summary)
         return 0
 

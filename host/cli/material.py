@@ -5,8 +5,9 @@ import json
 from tqdm import tqdm
 
 from .. import material
+from ..atomicfile import writing
 from ..dataset import DatasetError, open_dataset
-from .common import CliError, output_path, print_json
+from .common import CliError, cannot_write, output_path, print_json
 
 
 def register(subparsers):
@@ -74,16 +75,18 @@ def run(args):
     if args.plot:
         try:
             material.plot_features(rows, labels, materials, args.plot, args.seed)
-        except (OSError, ValueError) as error:
+        except OSError as error:
+            raise cannot_write(args.plot, error) from None
+        except ValueError as error:
             raise CliError("cannot write %s: %s" % (args.plot, error)) from None
     if args.json == "-":
         print_json(result)
     elif args.json:
         try:
-            with open(args.json, "w") as f:
+            with writing(args.json), open(args.json, "w") as f:
                 json.dump(result, f, indent=1)
         except OSError as error:
-            raise CliError("cannot write %s: %s" % (args.json, error.strerror)) from None
+            raise cannot_write(args.json, error) from None
     if args.json != "-":
         for key in ("accuracy_with_differentiator", "accuracy_without_differentiator"):
             r = result[key]

@@ -1,7 +1,7 @@
 """neurohand plot trial FILE --out fig.png: the signals and spikes of one trial."""
 
 from ..dataset import DatasetError, read_trial
-from .common import CliError
+from .common import CliError, cannot_write
 
 
 def register(subparsers):
@@ -26,7 +26,9 @@ def run(args):
         plot_trial(trial, args.out)
     except DatasetError as error:  # what its encoding needs from the trial, missing
         raise CliError(str(error)) from None
-    except (OSError, ValueError) as error:
+    except OSError as error:
+        raise cannot_write(args.out, error) from None
+    except ValueError as error:
         raise CliError("cannot write %s: %s" % (args.out, error)) from None
     print("wrote %s" % args.out)
     return 0

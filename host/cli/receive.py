@@ -116,6 +116,8 @@ def run(args):
     receiver.start()
     try:
         while args.duration is None or time.monotonic() - start < args.duration:
+            if receiver.record_error is not None:
+                break
             time.sleep(max(0.0, 1.0 - (time.monotonic() - last)))
             now = time.monotonic()
             line = _line(receiver, rates.take(now - last, receiver.hello), now - start)
@@ -131,4 +133,6 @@ def run(args):
         print(json.dumps(summary))
     else:
         print("summary: " + ", ".join("%s %s" % kv for kv in receiver.counters().items()))
+    if receiver.record_error is not None:
+        raise CliError("%s (the log holds what was read before)" % receiver.record_error)
     return 0

@@ -12,7 +12,7 @@ from ..dataset import DatasetError
 from ..layout import FINGERTIP_RATE_HZ
 from ..live.recorder import Recorder, check_output, load_board_calibration, parse_label
 from ..sensors.optoforce import SPEED_333_HZ, rate_hz
-from .common import CliError, check_positive
+from .common import CliError, cannot_write, check_positive
 from .run import Printer, add_source_arguments, check_sources, run_live
 
 
@@ -68,7 +68,7 @@ def run(args):
         else:
             _record_sim(args, labels, on_event, done, recorder)
     except OSError as error:
-        raise CliError("cannot write to %s: %s" % (args.out, error.strerror or error)) from None
+        raise cannot_write(args.out, error) from None
     if not args.json:
         print("%d trials recorded into %s" % (len(recorder.written), args.out))
     _warn_calibration(args, recorder)

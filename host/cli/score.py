@@ -6,6 +6,7 @@ the confusion matrix as a figure beside it."""
 
 from pathlib import Path
 
+from ..atomicfile import writing
 from ..dataset import DatasetError
 from ..training import modelfile
 from ..training.data import Source
@@ -75,4 +76,5 @@ def _write_report(result, path):
     ]  # fmt: skip
     lines += ["| %s | %.3f |" % item for item in result["recall"].items()]
     lines += ["", "![confusion](%s)" % figure.name, ""]
-    path.write_text("\n".join(lines))
+    with writing(path):
+        path.write_text("\n".join(lines))

@@ -2,7 +2,7 @@
 
 import importlib
 
-from .common import CliError
+from .common import CliError, cannot_write
 
 # name -> module with HELP, add_arguments(parser) and simulate(args) -> manifest
 GENERATORS = {"grasp": "hil_sim.grasp", "material": "hil_sim.material"}
@@ -35,7 +35,7 @@ def _runner(module):
         except ValueError as error:
             raise CliError(str(error)) from None
         except OSError as error:
-            raise CliError("cannot write %s: %s" % (args.out, error.strerror or error)) from None
+            raise cannot_write(args.out, error) from None
         print("wrote %d trials to %s" % (len(manifest["trials"]), args.out))
         return 0
 

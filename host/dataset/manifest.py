@@ -14,9 +14,9 @@ the manifest does not know, never a manifest pointing at a half-written trial.
 """
 
 import json
-import os
 from pathlib import Path
 
+from ..atomicfile import atomic_file
 from . import schema
 from .trial import DatasetError, read_trial, write_trial
 
@@ -26,16 +26,8 @@ MANIFEST = "manifest.json"
 
 
 def _write_json_atomically(path, obj):
-    tmp = path.with_name("." + path.name + ".tmp")
-    try:
-        with open(tmp, "w") as f:
-            json.dump(obj, f, indent=1)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)  # a failed write leaves the old manifest and no debris
-        raise
+    with atomic_file(path, "w") as f:  # a failed write leaves the old manifest, no debris
+        json.dump(obj, f, indent=1)
 
 
 def write_manifest(folder, manifest):

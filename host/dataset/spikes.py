@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..atomicfile import atomic_file
 from ..layout import SENSOR_SETS, select
 from .archive import check_npz
 from .trial import DatasetError
@@ -115,15 +116,8 @@ def save_spikes(path, tensor):
     }
     for kind, ids in tensor.labels.items():
         arrays["labels." + kind] = np.asarray(ids, dtype=np.int64)
-    tmp = path + ".tmp"
-    try:
-        with open(tmp, "wb") as f:
-            np.savez_compressed(f, **arrays)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-        raise
+    with atomic_file(path) as f:
+        np.savez_compressed(f, **arrays)
 
 
 def _fail(path, message):

@@ -32,6 +32,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..atomicfile import atomic_file
 from . import schema
 from .archive import check_npz
 
@@ -83,7 +84,7 @@ class Trial:
 
 
 def write_trial(path, trial):
-    """Write `trial` to `path` atomically (temporary file, then rename)."""
+    """Write `trial` to `path` atomically (atomicfile: WriteError naming it on failure)."""
     path = os.fspath(path)
     meta = dict(trial.meta)
     meta.update(
@@ -98,18 +99,8 @@ def write_trial(path, trial):
         arrays[name + ".values"] = np.asarray(s.values)
         if s.source is not None:
             arrays[name + ".source"] = np.asarray(s.source, dtype=np.int32)
-    tmp = os.path.join(os.path.dirname(path) or ".", "." + os.path.basename(path) + ".tmp")
-    try:
-        with open(tmp, "wb") as f:
-            np.savez_compressed(f, **arrays)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        # A failed write (disk full, interrupt) must not leave its temporary file behind.
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    with atomic_file(path) as f:
+        np.savez_compressed(f, **arrays)
 
 
 def read_trial(path, label_sets=None):

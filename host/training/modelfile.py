@@ -17,13 +17,13 @@ A model file (torch.save of one dict) holds
     training           epochs run, the best epoch, the learning rate, the seed, the history
 """
 
-import os
 import zipfile
 import zlib
 
 import numpy as np
 import torch
 
+from ..atomicfile import WriteError, atomic_file
 from ..baselines.inputs import Standardizer
 from . import networks
 from .estimator import Classifier
@@ -73,15 +73,11 @@ def to_dict(classifier, classes, task, inputs_spec, channels):
 
 def save(path, model_dict):
     """Write atomically: a crash while saving leaves the previous file."""
-    path = os.fspath(path)
-    tmp = path + ".tmp"
-    try:
-        torch.save(model_dict, tmp)
-        os.replace(tmp, path)
-    except (OSError, RuntimeError) as error:  # torch reports a missing folder as RuntimeError
-        if os.path.exists(tmp):
-            os.remove(tmp)
-        raise OSError("cannot write %s: %s" % (path, error)) from None
+    with atomic_file(path) as f:
+        try:
+            torch.save(model_dict, f)
+        except RuntimeError as error:  # torch's zip writer reports a failed write so
+            raise WriteError.of(path, error) from None
 
 
 def _check_archive(path):

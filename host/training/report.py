@@ -11,6 +11,8 @@ matplotlib.use("Agg")  # files only
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from ..atomicfile import writing
+
 MODEL_NAMES = {"snn": "Neuromorphic classifier (SNN)", "transformer": "Transformer",
                "lstm": "LSTM"}  # fmt: skip
 SENSOR_NAMES = {
@@ -40,7 +42,8 @@ def plot_confusion(runs, path, title):
     ax.set_ylabel("true")
     ax.set_title(title, fontsize=9)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    with writing(path):
+        fig.savefig(path, dpi=110)
     plt.close(fig)
 
 
@@ -63,7 +66,8 @@ def plot_curves(results, path):
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=6)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    with writing(path):
+        fig.savefig(path, dpi=110)
     plt.close(fig)
 
 
@@ -156,5 +160,6 @@ def write_report(results, path, data_description=""):
         lines.append("| %s | %s | %s | %d | %.4f | %d (%d) | %.1f |" % (
             r["model"], r["task"], r["sensors"], r["repeat"], r["accuracy"], r["epochs_run"],
             r["best_epoch"], r["seconds"]))  # fmt: skip
-    path.write_text("\n".join(lines) + "\n")
+    with writing(path):
+        path.write_text("\n".join(lines) + "\n")
     return figures

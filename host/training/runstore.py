@@ -17,8 +17,9 @@ runs train (each run's file records its device and threads).
 
 import hashlib
 import json
-import os
 from pathlib import Path
+
+from ..atomicfile import atomic_file
 
 FORMAT = "neurohand-evaluation"
 VERSION = 1
@@ -46,22 +47,8 @@ def data_hash(path):
 
 
 def _atomic_write(path, text):
-    tmp = path.with_name(".%s.tmp%d" % (path.name, os.getpid()))
-    with open(tmp, "w") as f:
+    with atomic_file(path, "w") as f:
         f.write(text)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-    try:  # the rename itself survives a power cut once the folder is synced
-        fd = os.open(path.parent, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
 
 
 class RunStore:
