@@ -352,6 +352,7 @@ def _score(work, device, line, receiver, batches, plan, interpreter, duration, d
         "resyncs": counters["resyncs"],
         "bits_flipped": line.bits_flipped,
         "bytes_dropped": line.bytes_dropped,
+        "bytes_overrun": line.bytes_overrun,
         "device_boots": device.boots,
         "device_resets": device.resets,
         "resets_recovered": min(resets_seen, max(0, sessions_with_spikes - 1)),

@@ -3,7 +3,9 @@
 The firmware opens `device_path` (as its UART), the host receiver opens `host_path` with
 pyserial, as it would /dev/ttyUSB0. The relay paces bytes at the baud rate (10 bits per byte,
 8N1), damages them as the fault plan says (bit errors, lost bytes), and keeps the clean
-device -> host stream, the ground truth of what the firmware sent.
+device -> host stream, the ground truth of what the firmware sent. Like a UART without flow
+control it never waits for a side that does not read (a firmware being reset, a stopped
+host): what does not fit that side's buffer is lost, and counted in bytes_overrun.
 """
 
 import os
@@ -26,10 +28,13 @@ class SerialLine:
         self.delivered = bytearray()  # every byte the host was handed (damaged)
         self.bits_flipped = 0
         self.bytes_dropped = 0
+        self.bytes_overrun = 0  # bytes a side did not read in time (its buffer was full)
         self._device_master, self._device_slave = os.openpty()
         self._host_master, self._host_slave = os.openpty()
         for fd in (self._device_slave, self._host_slave):
             tty.setraw(fd)  # no echo, no line editing: a byte pipe
+        for fd in (self._device_master, self._host_master):
+            os.set_blocking(fd, False)
         self.device_path = os.ttyname(self._device_slave)
         self.host_path = os.ttyname(self._host_slave)
         self._stop = threading.Event()
@@ -71,6 +76,15 @@ class SerialLine:
             data = data[keep]
         return data.tobytes()
 
+    def _write(self, fd, data):
+        """Write what the side's buffer takes; the rest is lost. Returns the bytes written."""
+        try:
+            written = os.write(fd, data)
+        except OSError:  # BlockingIOError: the buffer is full
+            written = 0
+        self.bytes_overrun += len(data) - written
+        return written
+
     def _relay(self):
         byte_time = 10.0 / self.baud
         free_at = time.monotonic()  # when the device -> host line is idle again
@@ -91,12 +105,9 @@ class SerialLine:
                     delay = free_at - time.monotonic()
                     if delay > 0:
                         time.sleep(delay)
-                    out, target = self._damage(data, self.ber, self.drop), self._host_master
+                    out = self._damage(data, self.ber, self.drop)
+                    written = self._write(self._host_master, out)
                     with self._lock:
-                        self.delivered.extend(out)
+                        self.delivered.extend(out[:written])
                 else:
-                    out, target = self._damage(data, self.host_ber, 0.0), self._device_master
-                try:
-                    os.write(target, out)
-                except OSError:
-                    pass
+                    self._write(self._device_master, self._damage(data, self.host_ber, 0.0))

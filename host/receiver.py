@@ -42,6 +42,9 @@ HELLO_BACKOFF_MAX_S = 2.0
 # or the first answer ends it at once; on a line that lets one HELLO in 17 through (bit
 # error rate 1e-3 and one byte in 100 dropped), 50 asks in 5 s get one through 19 times in 20.
 HELLO_ASK_INTERVAL_S = 0.1
+# A device that has stopped reading (a stalled USB stack) must not hang the host: a write
+# that waits longer counts as a lost port, which is closed and opened again.
+WRITE_TIMEOUT_S = 1.0
 
 
 @dataclass
@@ -152,7 +155,9 @@ class Receiver:
         self.close()
 
     def _open_port(self):
-        port = serial.serial_for_url(self.port, baudrate=self.baud, timeout=0.05)
+        port = serial.serial_for_url(
+            self.port, baudrate=self.baud, timeout=0.05, write_timeout=WRITE_TIMEOUT_S
+        )
         self._serial = port
         self._thread = ReaderThread(
             port, lambda: StreamProtocol(self._on_bytes, self._on_connection_lost)

@@ -58,6 +58,30 @@ def test_faults_are_survived_and_accounted(fault_run):
     assert r["device_resets"] == 1 and r["resets_recovered"] == 1
 
 
+def test_every_spike_of_an_intact_frame_is_placed_but_those_before_a_session(fault_run):
+    r = fault_run
+    assert r["spikes_received"] == r["spikes_in_intact_frames"] - r["spikes_unplaced"]
+    assert r["unplaced_after_reset_until_s"] is None or r["unplaced_after_reset_until_s"] < 2
+
+
+# The heavier line: one bit in 1000 flipped and one byte in 100 dropped, so one HELLO
+# in 17 arrives intact and a SESSION frame three times in five. The reset comes at 12 s so
+# that the first session (a HELLO, asked for every 100 ms) is in before it but in one run in
+# a thousand; after it, SESSION frames follow the new session.
+HEAVY_FAULTS = "ber=1e-3,drop=1e-2,reset_at=12,nack_sensor=2"
+
+
+def test_a_heavier_line_loses_no_session_and_counts_every_loss():
+    r = run_hil(duration=20, faults=HEAVY_FAULTS, seed=15)
+    assert r["firmware_crashes"] == [] and r["spikes_misattributed"] == 0
+    assert r["device_resets"] == 1 and r["resets_recovered"] == 1
+    assert r["frames_lost_reported"] == r["frames_lost_actual"] - r["frames_lost_unobservable"]
+    assert abs(r["drift_ppm_estimated"] - r["drift_ppm_true"]) <= 50
+    assert r["spikes_received"] == r["spikes_in_intact_frames"] - r["spikes_unplaced"]
+    assert r["unplaced_after_reset_until_s"] is None or r["unplaced_after_reset_until_s"] < 2
+    assert r["sensor_faults_reported"] == ["middle"]
+
+
 def test_a_nacking_sensor_is_reported_and_the_others_stream(fault_run):
     r = fault_run
     assert r["sensor_faults_reported"] == ["ring"] == r["sensor_faults_expected"]
