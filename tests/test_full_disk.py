@@ -10,6 +10,7 @@ import resource
 import subprocess
 import sys
 
+import pytest
 from test_receiver import ScriptedBoard, _wait
 
 from neurohand.dataset import open_dataset
@@ -46,6 +47,7 @@ def test_a_full_disk_while_simulating_names_the_trial(tmp_path):
     _no_temporary_files(tmp_path)
 
 
+@pytest.mark.slow  # three commands that load torch
 def test_a_full_disk_names_the_spike_tensor_the_model_and_the_run(grasps, tmp_path):
     data = ["--data", str(grasps)]
     spikes = tmp_path / "spikes.npz"
