@@ -252,7 +252,19 @@ def alloc(samples):
     return {"heap_bytes": allocated, "samples": samples}
 
 
+def trace(path, n_fingers, rate_hz, *times):
+    """The HIL world's stretch trace read back at these times, for every finger, and the
+    heap it left free (a long run's trace is larger than the heap)."""
+    from hil_sim.target.world import Trace
+
+    t = Trace(path, int(n_fingers), float(rate_hz))
+    values = [list(t.at(f, float(x))) for x in times for f in range(t.n_fingers)]
+    gc.collect()
+    return {"values": values, "samples": t.n_samples, "heap_free": gc.mem_free()}
+
+
 CHECKS = {
+    "trace": trace,
     "drivers": drivers,
     "faults": faults,
     "spindle_rates": spindle_rates,

@@ -26,6 +26,23 @@ def firmware_check(run_micropython):
     return check
 
 
+def test_a_long_runs_trace_is_read_without_loading_it(firmware_check, tmp_path):
+    """A 700 s stretch trace (3.5 MB, more than the unix port's heap) is read a block at a
+    time, and gives what CPython reads from it, at the ends, inside and between samples."""
+    from hil_sim.target.world import Trace
+    from hil_sim.traces import TRACE_RATE_HZ, flex_and_release, write_trace
+
+    path = tmp_path / "trace.bin"
+    write_trace(path, *flex_and_release(700.0))
+    times = ["-1", "0", "0.0021", "1.5", "351.2345", "650.004", "699.999", "700", "800"]
+    out = firmware_check("trace", str(path), "5", str(TRACE_RATE_HZ), *times)
+    want = Trace(str(path), 5, TRACE_RATE_HZ)
+    assert out["samples"] == want.n_samples == 700 * TRACE_RATE_HZ + 1
+    expected = [v for x in times for f in range(5) for v in want.at(f, float(x))]
+    assert [v for pair in out["values"] for v in pair] == pytest.approx(expected, abs=1e-9)
+    assert out["heap_free"] > 0
+
+
 def test_drivers_read_the_simulated_chips(firmware_check):
     out = firmware_check("drivers")
     assert out["mask"] == [1, 2, 4, 8, 16]  # the mux routes exactly one channel

@@ -25,17 +25,28 @@ def _true_us():
 
 class Trace:
     """Per-finger angle (deg) and stretch (mm) sampled at rate_hz, int16 x 64, interleaved
-    finger-major per sample; linearly interpolated, held at the ends."""
+    finger-major per sample; linearly interpolated, held at the ends. Read from the file a
+    block at a time into one buffer: a run of any length fits the unix port's heap (a
+    600 s trace is 2 MB)."""
+
+    BLOCK = 256  # samples per read
 
     def __init__(self, path, n_fingers, rate_hz):
-        with open(path, "rb") as f:
-            self.data = f.read()
+        self.file = open(path, "rb")
+        self.file.seek(0, 2)
         self.n_fingers = n_fingers
         self.rate_hz = rate_hz
-        self.n_samples = len(self.data) // (4 * n_fingers)
+        self.stride = 4 * n_fingers
+        self.n_samples = self.file.tell() // self.stride
+        self.block = bytearray(self.BLOCK * self.stride)
+        self.first = -self.BLOCK  # sample index of block[0]; none read yet
 
     def _at(self, i, finger):
-        return struct.unpack_from("<hh", self.data, 4 * (i * self.n_fingers + finger))
+        if not self.first <= i < self.first + self.BLOCK:
+            self.first = max(0, min(i - 1, self.n_samples - self.BLOCK))  # i - 1: i + 1 fits
+            self.file.seek(self.first * self.stride)
+            self.file.readinto(self.block)
+        return struct.unpack_from("<hh", self.block, (i - self.first) * self.stride + 4 * finger)
 
     def at(self, finger, t):
         x = t * self.rate_hz
