@@ -21,9 +21,9 @@ class BuildExtWithHint(build_ext):
 
 setup(
     cffi_modules=[
-        "host/fastdecode_build.py:ffibuilder",
-        "host/receptors_build.py:ffibuilder",
-        "host/cuba_build.py:ffibuilder",
+        "host/link/fastdecode_build.py:ffibuilder",
+        "host/encoders/receptors_build.py:ffibuilder",
+        "host/snn/cuba_build.py:ffibuilder",
     ],
     cmdclass={"build_ext": BuildExtWithHint},
 )

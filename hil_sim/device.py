@@ -12,8 +12,8 @@ import sys
 import time
 from pathlib import Path
 
-from neurohand import micropython_port
-from neurohand.firmware_bundle import FIRMWARE
+from neurohand.board import micropython_port
+from neurohand.board.firmware_bundle import FIRMWARE
 
 TARGET = Path(__file__).resolve().parent / "target"
 RESET_EXIT_CODE = 75  # hil_sim.target.machine.RESET_EXIT_CODE

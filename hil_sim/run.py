@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from neurohand.fastdecode import decode_log
-from neurohand.receiver import Receiver
+from neurohand.link.fastdecode import decode_log
+from neurohand.link.receiver import Receiver
 from shared_protocol.constants import CMD_STOP, HEADER_SIZE, HELLO
 from shared_protocol.messages import unpack_hello
 from shared_protocol.reader import FrameReader

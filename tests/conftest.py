@@ -3,7 +3,7 @@ from pathlib import Path
 
 import pytest
 
-from neurohand import micropython_port
+from neurohand.board import micropython_port
 
 ROOT = Path(__file__).resolve().parent.parent
 VECTOR_DIR = ROOT / "shared_protocol" / "vectors"

@@ -9,7 +9,7 @@ import pytest
 from test_fuzz import CLEAN
 
 from neurohand.cli import main
-from neurohand.spikelog import SPIKES_NPZ_FORMAT, read_log
+from neurohand.link.spikelog import SPIKES_NPZ_FORMAT, read_log
 
 
 def test_help_lists_the_subcommands(capsys):
@@ -135,8 +135,8 @@ def test_bench_firmware_json(capsys):
 
 @pytest.mark.slow
 def test_instruction_counts_are_per_iteration(tmp_path):
-    from neurohand import micropython_port
     from neurohand.bench import instructions
+    from neurohand.board import micropython_port
 
     if not instructions.available():
         pytest.skip(instructions.VALGRIND_HINT)

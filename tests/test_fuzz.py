@@ -11,7 +11,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from neurohand.bench.protocol import encode_log, reference_workload, stretch_hello, windows_of
-from neurohand.spikelog import read_log
+from neurohand.link.spikelog import read_log
 from shared_protocol import cobs, frames
 from shared_protocol import constants as C
 from shared_protocol.crc16 import crc16
@@ -187,7 +187,7 @@ def test_the_fast_decoder_is_reentrant():
     what each gets alone: the decoder keeps no state between or across calls."""
     import threading
 
-    from neurohand.fastdecode import decode_log as fast
+    from neurohand.link.fastdecode import decode_log as fast
 
     rng = np.random.default_rng(9)
     clean = bytes(_clean_log())

@@ -535,7 +535,7 @@ def test_sim_link_plays_every_stream_on_the_hands_timeline():
     from hil_sim.live_hand import SimulatedHand
     from hil_sim.live_run import SimulatedHandLink
     from hil_sim.traces import TRACE_RATE_HZ
-    from neurohand.receiver import Receiver
+    from neurohand.link.receiver import Receiver
     from neurohand.sensors.optoforce import OptoForceDAQ
     from neurohand.sensors.skin import SkinReader
 

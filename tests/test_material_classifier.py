@@ -6,10 +6,10 @@ import json
 import numpy as np
 import pytest
 
-from neurohand import material
 from neurohand.cli import main
 from neurohand.dataset import DatasetWriter, Stream, Trial
 from neurohand.dataset.labels import PAPER_LABEL_SETS
+from neurohand.training import material
 
 
 def _skin_trial(temperature_of_t, duration_s=10.0, cells=(1, 2), force=None, label="wood"):

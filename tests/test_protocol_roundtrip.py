@@ -7,7 +7,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from neurohand.spikelog import read_log
+from neurohand.link.spikelog import read_log
 from shared_protocol import cobs, frames, messages, spikes
 from shared_protocol import constants as C
 from shared_protocol.crc16 import crc16

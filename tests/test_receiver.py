@@ -9,8 +9,8 @@ import time
 import numpy as np
 import pytest
 
-from neurohand.clock import ClockAlignment
-from neurohand.receiver import Receiver
+from neurohand.link.clock import ClockAlignment
+from neurohand.link.receiver import Receiver
 from shared_protocol.constants import (
     AFFERENT_IA,
     AFFERENT_II,

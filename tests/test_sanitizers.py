@@ -20,8 +20,8 @@ import pytest
 from conftest import ROOT, TESTS, VECTOR_DIR
 from test_fuzz import CLEAN
 
-from neurohand.fastdecode import _COUNTER_NAMES, _TYPE_NAMES
-from neurohand.fastdecode_build import generated_header
+from neurohand.link.fastdecode import _COUNTER_NAMES, _TYPE_NAMES
+from neurohand.link.fastdecode_build import generated_header
 from shared_protocol.session import decode_log
 
 SANITIZE = ["-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-fno-omit-frame-pointer"]

@@ -7,7 +7,7 @@ import protocol_vectors
 import pytest
 from conftest import TESTS, VECTOR_DIR
 
-from neurohand.fastdecode import decode_log as fast_decode_log
+from neurohand.link.fastdecode import decode_log as fast_decode_log
 
 
 def _cases(name):

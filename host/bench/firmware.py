@@ -32,8 +32,8 @@ import time
 import urllib.request
 from pathlib import Path
 
-from .. import micropython_port
-from ..firmware_bundle import FIRMWARE
+from ..board import micropython_port
+from ..board.firmware_bundle import FIRMWARE
 from . import instructions
 
 NAME = "firmware"

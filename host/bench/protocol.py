@@ -22,8 +22,8 @@ from shared_protocol.constants import DEFAULT_TICK_US, DEFAULT_WINDOW_TICKS, SEN
 from shared_protocol.messages import Hello, Session, Status
 from shared_protocol.sender import FrameSender, SpikeWindow
 
-from .. import micropython_port
-from ..spikelog import read_log
+from ..board import micropython_port
+from ..link.spikelog import read_log
 
 NAME = "protocol"
 HELP = "bytes per spike, decoder speed, MicroPython encoder cost"

@@ -2,7 +2,7 @@
 
 from pathlib import Path
 
-from ..spikelog import read_log
+from ..link.spikelog import read_log
 from .common import CliError, cannot_write, print_json
 
 

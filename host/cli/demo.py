@@ -110,7 +110,7 @@ def run(args):
     from hil_sim.live_hand import SimulatedHand
     from hil_sim.live_run import SimulatedHandLink
 
-    from .. import micropython_port
+    from ..board import micropython_port
 
     if micropython_port.find_micropython() is None:
         raise CliError("micropython not found: " + micropython_port.INSTALL_HINT)

@@ -4,7 +4,7 @@ import subprocess
 import tempfile
 from pathlib import Path
 
-from ..firmware_bundle import build_bundle, deploy_command
+from ..board.firmware_bundle import build_bundle, deploy_command
 from .common import CliError
 
 

@@ -4,9 +4,9 @@ import json
 
 from tqdm import tqdm
 
-from .. import material
 from ..atomicfile import writing
 from ..dataset import DatasetError, open_dataset
+from ..training import material
 from .common import CliError, cannot_write, output_path, print_json
 
 

@@ -9,7 +9,7 @@ import serial
 
 from shared_protocol.constants import AFFERENT_NAMES
 
-from ..receiver import DEFAULT_BAUD, Receiver
+from ..link.receiver import DEFAULT_BAUD, Receiver
 from .common import CliError
 
 

@@ -10,10 +10,10 @@ import json
 import os
 import sys
 
+from ..link.serial_link import PortError
 from ..live.runner import LiveRunner
 from ..live.segmenter import Segmenter, SegmenterParams
 from ..live.sources import open_sources
-from ..serial_link import PortError
 from ..training import modelfile
 from .common import CliError, check_positive
 
@@ -73,7 +73,7 @@ def add_source_arguments(p):
 def check_sources(args):
     """Before anything starts: the simulated hand needs the MicroPython unix port; the real
     one needs the DAQ (trials are found in the fingertip grip) and existing port paths."""
-    from .. import micropython_port
+    from ..board import micropython_port
 
     if args.sim:
         if micropython_port.find_micropython() is None:

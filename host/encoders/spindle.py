@@ -14,7 +14,7 @@ import numpy as np
 
 from shared_protocol import compat
 
-from ..firmware_bundle import FIRMWARE
+from ..board.firmware_bundle import FIRMWARE
 
 _TICK_US = 1000
 

@@ -3,7 +3,7 @@ OptoForce DAQ's serial port and the skin adapter (a serial port, or "udp:HOST:PO
 Any of them may be left out; one that cannot be opened is a SensorError / PortError with a
 one-line message, raised before anything runs."""
 
-from ..receiver import Receiver
+from ..link.receiver import Receiver
 from ..sensors.optoforce import OptoForceDAQ
 from ..sensors.skin import SkinReader
 

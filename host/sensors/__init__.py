@@ -13,7 +13,7 @@ import time
 import numpy as np
 import serial
 
-from ..serial_link import Delivery, PortError, ReaderThread
+from ..link.serial_link import Delivery, PortError, ReaderThread
 
 SensorError = PortError  # a sensor port that cannot be opened or bound
 

@@ -51,7 +51,7 @@ import numpy as np
 import serial
 
 from ..layout import AXES, FINGERTIPS
-from ..serial_link import ReaderThread, StreamProtocol, open_serial
+from ..link.serial_link import ReaderThread, StreamProtocol, open_serial
 from . import SensorError, SensorReader, scale_array
 from .scanner import SyncScanner
 

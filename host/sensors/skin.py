@@ -45,7 +45,7 @@ import numpy as np
 from shared_protocol.crc16 import crc16
 
 from ..layout import SKIN_ACCELERATIONS, SKIN_CELL_IDS, SKIN_FORCES, SKIN_TEMPERATURES, Layout
-from ..serial_link import ReaderThread, StreamProtocol, open_serial, reason
+from ..link.serial_link import ReaderThread, StreamProtocol, open_serial, reason
 from . import SensorError, SensorReader, scale_array
 from .scanner import Counted, SyncScanner
 

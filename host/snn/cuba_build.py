@@ -30,7 +30,7 @@ ffibuilder = FFI()
 ffibuilder.cdef(CDEF)
 ffibuilder.set_source(
     "neurohand._cuba",
-    (_HERE / "csrc" / "cuba.c").read_text(),
+    (_HERE.parent / "csrc" / "cuba.c").read_text(),
     extra_compile_args=["-O3", "-std=gnu99", "-ffp-contract=off"],
     libraries=["m"],
 )

@@ -31,7 +31,7 @@ from shared_protocol.constants import (
 from shared_protocol.reader import FrameReader
 from shared_protocol.session import SessionDecoder
 
-from .atomicfile import WriteError
+from ..atomicfile import WriteError
 from .clock import ClockAlignment
 from .serial_link import Delivery, ReaderThread, StreamProtocol
 

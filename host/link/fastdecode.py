@@ -6,7 +6,7 @@ tens of times faster; tests hold the two to that.
 
 import numpy as np
 
-from ._fastdecode import ffi, lib
+from .._fastdecode import ffi, lib
 
 _COUNTER_NAMES = (
     "frames_ok",

@@ -49,11 +49,11 @@ void nh_hand_force_portable(int32_t on);
 ffibuilder = FFI()
 ffibuilder.cdef(CDEF)
 # exp64.py defines the constants of the thermoreceptors' exp; hand.c gets them from there
-_EXP_CONSTANTS = runpy.run_path(str(_HERE / "encoders" / "exp64.py"))["c_constants"]()
+_EXP_CONSTANTS = runpy.run_path(str(_HERE / "exp64.py"))["c_constants"]()
 ffibuilder.set_source(
     "neurohand._receptors",
     _EXP_CONSTANTS
-    + "\n".join((_HERE / "csrc" / name).read_text() for name in ("receptors.c", "hand.c")),
+    + "\n".join((_HERE.parent / "csrc" / name).read_text() for name in ("receptors.c", "hand.c")),
     extra_compile_args=["-O3", "-std=gnu99", "-ffp-contract=off"],
     libraries=["m", "pthread"],
 )

@@ -29,10 +29,10 @@ from sklearn.pipeline import make_pipeline
 from sklearn.preprocessing import FunctionTransformer, StandardScaler
 from sklearn.svm import SVC
 
-from .atomicfile import writing
-from .encoders.currents import thermo_current
-from .encoders.differentiator import differentiate
-from .encoders.izhikevich import RA, simulate
+from ..atomicfile import writing
+from ..encoders.currents import thermo_current
+from ..encoders.differentiator import differentiate
+from ..encoders.izhikevich import RA, simulate
 
 CONTACT_FORCE_N = 0.3
 DT_MS = 1.0

@@ -11,7 +11,7 @@ from pathlib import Path
 from cffi import FFI
 
 _HERE = Path(__file__).resolve().parent
-_CONSTANTS = _HERE.parent / "shared_protocol" / "constants.py"
+_CONSTANTS = _HERE.parent.parent / "shared_protocol" / "constants.py"
 
 _EXPORTED = (
     "UNCHECKED_MAX",
@@ -78,7 +78,7 @@ ffibuilder = FFI()
 ffibuilder.cdef(CDEF)
 ffibuilder.set_source(
     "neurohand._fastdecode",
-    generated_header() + (_HERE / "csrc" / "fastdecode.c").read_text(),
+    generated_header() + (_HERE.parent / "csrc" / "fastdecode.c").read_text(),
     extra_compile_args=["-O3", "-std=c99"],
 )
 

@@ -12,8 +12,9 @@ import shared_protocol
 
 # The firmware's one copy: installed inside the package (neurohand/firmware, pyproject.toml
 # maps it there), or the repository's firmware/ in a checkout (an editable install).
-_PACKAGED = Path(__file__).resolve().parent / "firmware"
-FIRMWARE = _PACKAGED if (_PACKAGED / "main.py").is_file() else _PACKAGED.parent.parent / "firmware"
+_PACKAGE = Path(__file__).resolve().parent.parent
+_PACKAGED = _PACKAGE / "firmware"
+FIRMWARE = _PACKAGED if (_PACKAGED / "main.py").is_file() else _PACKAGE.parent / "firmware"
 SHARED = Path(shared_protocol.__file__).resolve().parent
 KEEP_AS_SOURCE = ("boot.py", "main.py", "config.py")  # run by name, or edited on the board
 ESP32_ARCH = "xtensawin"
