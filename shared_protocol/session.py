@@ -81,6 +81,7 @@ class SessionDecoder:
         self._layout = None  # (layout CRC, Hello) of the last HELLO, whatever its session
         self._session_id = None  # the current session's id, when known (from HELLO or SESSION)
         self._last_window = None  # window start of the session's last SPIKES frame
+        self._spikes_seq = None  # its seq, while no other frame with a time came after it
         self._unannounced = False  # the device restarted and its HELLO has not arrived yet
         # (seq, gap) of the frames since the last one whose time was checked (HELLO, or
         # SPIKES or STATUS read in a session): a restart may have begun among them.
@@ -122,9 +123,11 @@ class SessionDecoder:
             self._unchecked.pop(0)
         self._unchecked.append((seq, gap))
 
-    def _checked_frame(self):
+    def _checked_frame(self, spikes_seq=None):
+        """A frame whose time was checked; spikes_seq: its seq if it is a SPIKES frame."""
         if self._unchecked:
             self._unchecked = []
+        self._spikes_seq = spikes_seq
 
     def _restarted(self, seq, gap, session_id=None):
         """Time went backwards, or a SESSION of an unknown layout named a new session: the
@@ -264,16 +267,30 @@ class SessionDecoder:
             self._unchecked_frame(seq, gap)
             return
         base = unwrap(self.tick, t0, TIME_MODULO)
-        if self._last_window is not None and base < self._last_window:
+        if self._impossible_window(seq, base):
             self._restarted(seq, gap)
             self.spike_frames_without_session += 1
             return
-        self._checked_frame()
+        self._checked_frame(seq)
         self.tick = base
         self._last_window = base
         self.by_type[SPIKES] += 1
         self.spikes += len(neurons)
         self._notify("on_spikes", self.session_index, base, neurons, [base + o for o in offsets])
+
+    def _impossible_window(self, seq, base):
+        """True when a SPIKES window at `base` cannot belong to the current session (SPEC
+        1.5): it starts before the last one, or, with only frames without a time between
+        them, later than their number allows (one SPIKES frame at least per window): the
+        device restarted and its new clock reads later in 16 bits."""
+        if self._last_window is None:
+            return False
+        if base < self._last_window:
+            return True
+        if self._spikes_seq is None:
+            return False
+        frames = (seq - self._spikes_seq) % SEQ_MODULO
+        return base - self._last_window > frames * self.hello.window_ticks
 
     def _status(self, seq, gap, body, start, end):
         try:

@@ -382,6 +382,16 @@ def stream_cases():
         + hello_at(2, 2, 1000) + frames.build(C.SPIKES, 3, _spikes(1000, [[1, 1]]))
     )  # fmt: skip
 
+    # A restart whose new clock reads later in 16 bits (the old session was past 32768 ticks):
+    # 25516 ticks in one frame is more than one frame's windows allow, so the receiver stops
+    # reading SPIKES until the new session's SESSION frame (SPEC 1.5).
+    later_clock = (
+        hello_at(0, 1, 40000) + frames.build(C.SPIKES, 1, _spikes(40000, []))
+        + frames.build(C.SPIKES, 2, _spikes(40020, [[0, 1]]))
+        + frames.build(C.SPIKES, 1, _spikes(0, [[1, 1]]))
+        + session_at(2, session=2, now_ticks=10) + frames.build(C.SPIKES, 3, _spikes(20, [[2, 2]]))
+    )  # fmt: skip
+
     streams = [
         ("clean", clean),
         ("bit flip in a SPIKES frame", bytes(flipped)),
@@ -417,6 +427,7 @@ def stream_cases():
         ("a new session first seen at seq 3", late_hello),
         ("a SESSION frame before any HELLO (1.1)", session_first),
         ("a reset seen in SESSION frames before any HELLO (1.1)", reset_before_hello),
+        ("a restart whose new clock reads later", later_clock),
     ]
     cases = []
     for name, wire in streams:

@@ -29,6 +29,7 @@ typedef struct {
     int32_t session_index;
     int have_window;     /* a SPIKES frame of this session has been read */
     int64_t last_window; /* its window start */
+    int32_t spikes_seq;  /* its seq, while no other frame with a time came after it; or -1 */
     int unannounced;     /* the device restarted and its HELLO has not arrived yet */
     int32_t known_id;    /* the current session's id when known (HELLO or SESSION), else -1 */
     /* (seq, gap) of the frames since the last one whose time was checked */
@@ -177,8 +178,9 @@ static inline int gap_k(uint32_t gmax, uint32_t remaining) {
 /* Decode one SPIKES payload; append to the outputs from *cursor. 1 ok, 0 malformed,
  * 2 time went backwards (a restart), -1 out of capacity. Unless 1, *cursor is left as it
  * was. */
-static int decode_spikes(const uint8_t *p, int64_t n, nh_session *s, int32_t *session,
-                         int32_t *neuron, int64_t *tick, int64_t capacity, int64_t *cursor) {
+static int decode_spikes(const uint8_t *p, int64_t n, uint32_t seq, nh_session *s,
+                         int32_t *session, int32_t *neuron, int64_t *tick, int64_t capacity,
+                         int64_t *cursor) {
     if (n < 3) return 0;
     uint32_t t0 = le16(p);
     bitreader br = {p + 2, p + n, 0, 0};
@@ -208,10 +210,18 @@ static int decode_spikes(const uint8_t *p, int64_t n, nh_session *s, int32_t *se
         }
     }
     if (br.p != br.end || br.n >= 8 || br.acc != 0) return 0;
-    if (s->have_window && base < s->last_window) return 2; /* restart: spikes not taken */
+    if (s->have_window) { /* a window this session cannot have (session.py _impossible_window) */
+        if (base < s->last_window) return 2; /* restart: spikes not taken */
+        if (s->spikes_seq >= 0) {
+            int64_t frames = ((int64_t)seq - s->spikes_seq) % NH_SEQ_MODULO;
+            if (frames < 0) frames += NH_SEQ_MODULO;
+            if (base - s->last_window > frames * window) return 2;
+        }
+    }
     s->tick = base;
     s->have_window = 1;
     s->last_window = base;
+    s->spikes_seq = (int32_t)seq;
     *cursor = c;
     return 1;
 }
@@ -292,6 +302,7 @@ static int announced(nh_session *s, nh_counters *c, uint32_t seq, const uint8_t 
         s->tick = unwrap(s->tick, le32(p + 2), 1ll << 32);
     }
     s->n_unchecked = 0;
+    s->spikes_seq = -1;
     s->have_hello = 1;
     s->session_id = sid;
     s->known_id = (int32_t)sid;
@@ -334,6 +345,7 @@ int64_t nh_decode_log(const uint8_t *data, int64_t n, int32_t *session, int32_t 
     s.expected_seq = -1;
     s.session_index = -1;
     s.known_id = -1;
+    s.spikes_seq = -1;
     int64_t cursor = 0, i = 0;
     while (i < n) {
         const uint8_t *hit = memchr(data + i, 0, (size_t)(n - i));
@@ -420,7 +432,7 @@ int64_t nh_decode_log(const uint8_t *data, int64_t n, int32_t *session, int32_t 
                 continue;
             }
             int64_t before = cursor;
-            int r = decode_spikes(p, plen, &s, session, neuron, tick, capacity, &cursor);
+            int r = decode_spikes(p, plen, seq, &s, session, neuron, tick, capacity, &cursor);
             if (r < 0) return -1;
             if (r == 0) { c->malformed++; unchecked(&s, seq, gap); continue; }
             if (r == 2) {
@@ -438,7 +450,7 @@ int64_t nh_decode_log(const uint8_t *data, int64_t n, int32_t *session, int32_t 
         if (type == NH_STATUS && s.have_hello) {
             int64_t now = unwrap(s.tick, le32(p), 1ll << 32);
             if (s.have_window && now < s.last_window) restarted(&s, c, seq, gap, -1);
-            else { s.n_unchecked = 0; s.tick = now; }
+            else { s.n_unchecked = 0; s.tick = now; s.spikes_seq = -1; }
         } else {
             unchecked(&s, seq, gap);
         }
