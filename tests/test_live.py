@@ -321,10 +321,15 @@ def test_record_rejects_a_bad_label(tmp_path, capsys):
 
 @pytest.mark.slow
 @pytest.mark.live
-def test_run_sim_survives_line_errors_a_reset_and_an_unplugged_sensor(tmp_path_factory, capsys):
+@pytest.mark.parametrize("faults", ["ber=3e-5,reset_at=4,unplug=skin@5",
+                                    "ber=1e-3,reset_at=4,unplug=skin@5"])  # fmt: skip
+def test_run_sim_survives_line_errors_a_reset_and_an_unplugged_sensor(
+    tmp_path_factory, capsys, faults
+):
+    """The second plan is the issue's harsher line: its HELLO rarely got through, and the
+    reset went unseen for 9-13 s, or for good; SESSION frames carry it now."""
     model = _small_model(tmp_path_factory)
     capsys.readouterr()
-    faults = "ber=3e-5,reset_at=4,unplug=skin@5"
     assert main(["run", "--sim", "--model", str(model), "--trials", "2", "--json",
                  "--faults", faults]) == 0  # fmt: skip
     events = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
@@ -336,6 +341,10 @@ def test_run_sim_survives_line_errors_a_reset_and_an_unplugged_sensor(tmp_path_f
     finals = [e for e in events if e["event"] == "final"]
     assert len(finals) == 2  # both grasps classified, before and after the faults
     assert status["optoforce"]["received"] > 2000  # the other sources went on
+    statuses = [e for e in events if e["event"] == "status"]
+    seen = next(e["t"] for e in statuses if e["esp32"]["resets"] >= 1)
+    assert seen < 4 + 3  # the status line shows the reset within a few seconds
+    assert all(e["esp32"]["rate_hz"] > 0 for e in statuses if e["t"] > seen + 2)
 
 
 @pytest.mark.slow
