@@ -168,6 +168,7 @@ def test_a_changed_configuration_is_refused_not_mixed_in(tmp_path):
         store.open()
 
 
+@pytest.mark.slow  # trains runs on the command line
 def test_a_changed_dataset_is_refused_on_the_command_line(grasps, tmp_path, capsys):
     data = tmp_path / "data"
     data.mkdir()
@@ -186,6 +187,7 @@ def test_a_changed_dataset_is_refused_on_the_command_line(grasps, tmp_path, caps
     assert "another configuration (data_sha256:" in err and "Traceback" not in err
 
 
+@pytest.mark.slow  # trains runs on the command line
 def test_one_progress_bar_counts_reused_runs_and_those_training(grasps, tmp_path, capsys):
     argv = ["evaluate", "--data", str(grasps), "--out", str(tmp_path / "eval"), "--models",
             "snn", "--tasks", "object", "--epochs", "1"]  # fmt: skip

@@ -75,6 +75,7 @@ def test_a_full_disk_names_the_spike_tensor_the_model_and_the_run(grasps, tmp_pa
     _no_temporary_files(tmp_path)
 
 
+@pytest.mark.slow  # two command start-ups
 def test_a_full_disk_keeps_the_dataset_it_adds_to(grasps, tmp_path):
     """A split whose copies cannot be written: the error names the copy (not the source),
     and no half-copied trial is left."""

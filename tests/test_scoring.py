@@ -9,6 +9,8 @@ import pytest
 from neurohand.cli import main
 from neurohand.dataset.spikes import SpikeTensor, load_spikes, save_spikes
 
+pytestmark = pytest.mark.slow  # its data fixture simulates and trains three models
+
 
 def _simulate(out, objects, trials=3):
     assert main(["simulate", "grasp", "--out", str(out), "--objects", objects,
