@@ -193,23 +193,26 @@ class SessionDecoder:
             self.malformed += 1
         self._unchecked_frame(seq, gap)
 
-    def _hello(self, seq, body, start, end):
+    def _parse(self, unpack, seq, body, start, end):
+        """unpack(body, start, end), or None for a malformed payload (counted, tracked)."""
         try:
-            hello = unpack_hello(body, start, end)
+            return unpack(body, start, end)
         except ValueError:
             self.malformed += 1
             self._unchecked_frame(seq, self._track_seq(seq))
+            return None
+
+    def _hello(self, seq, body, start, end):
+        hello = self._parse(unpack_hello, seq, body, start, end)
+        if hello is None:
             return
         self.by_type[HELLO] += 1
         self._layout = (layout_crc(body, start, end), hello)
         self._announced(seq, hello)
 
     def _session(self, seq, body, start, end):
-        try:
-            session = unpack_session(body, start, end)
-        except ValueError:
-            self.malformed += 1
-            self._unchecked_frame(seq, self._track_seq(seq))
+        session = self._parse(unpack_session, seq, body, start, end)
+        if session is None:
             return
         self.by_type[SESSION] += 1
         held = self._layout

@@ -184,3 +184,25 @@ def test_commands_that_need_no_network_start_without_torch(argv):
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True).stdout  # fmt: skip
     assert out.strip().splitlines()[-1] == "[]"
+
+
+def test_hil_fails_when_the_firmware_crashes(monkeypatch, capsys):
+    """A firmware that crashes at boot (as it did when a long run's trace outgrew the unix
+    port's heap) makes `neurohand hil` fail with the crash's last line, after its card."""
+    from neurohand.cli import hil
+
+    card = {
+        "device_boots": 3,
+        "frames_received": 0,
+        "firmware_crashes": [
+            {"boots": 3, "stderr": "Traceback (most recent call last):\nMemoryError: allocating\n"}
+        ],
+    }
+    monkeypatch.setattr(hil, "run_hil", lambda *args, **kwargs: card)
+    assert main(["hil", "--duration", "1", "--json"]) == 1
+    out, err = capsys.readouterr()
+    assert json.loads(out)["device_boots"] == 3
+    assert (
+        err
+        == "neurohand hil: the firmware crashed in 3 of 3 boots; last: MemoryError: allocating\n"
+    )

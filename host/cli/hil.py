@@ -1,5 +1,7 @@
 """neurohand hil: the real firmware on the simulated hand, linked to the host receiver."""
 
+import sys
+
 from hil_sim.run import run_hil
 
 from .common import CliError, check_positive, print_json
@@ -56,7 +58,14 @@ def run(args):
         raise CliError(str(error)) from None
     if args.json:
         print_json(result)
-        return 0
-    for key, value in result.items():
-        print("%-34s %s" % (key, value))
+    else:
+        for key, value in result.items():
+            print("%-34s %s" % (key, value))
+    crashes = result["firmware_crashes"]
+    if crashes:  # what the HIL is there to catch: say so, and fail
+        boots = sum(c["boots"] for c in crashes)
+        last = crashes[-1]["stderr"].strip().splitlines()[-1:] or ["(no output)"]
+        print("neurohand hil: the firmware crashed in %d of %d boots; last: %s"
+              % (boots, result["device_boots"], last[0]), file=sys.stderr)  # fmt: skip
+        return 1
     return 0
