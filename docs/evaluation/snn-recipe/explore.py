@@ -27,6 +27,11 @@ commit that runs it:
                     rounded when evaluating);  delay_init: their initial spread, U(0, this)
     ema             validate and keep an exponential moving average of the weights, updated
                     after every step with this decay (0.99: about the last 100 steps)
+    analog          the baselines' raw channels instead of the receptor spikes: the 350 Hz
+                    grid averaged over each bin, standardised per channel on the training
+                    part, and split into an ON and an OFF input (relu(z), relu(-z)); the
+                    input gains are off (they equalise spike counts). It asks how well the
+                    paper's network does without the receptor encoding's losses.
 """
 
 import json
@@ -198,12 +203,29 @@ def use_weight_average(decay):
     cls._accuracy = accuracy
 
 
+def analog_inputs(raw, train, bin_ms, rate_hz=350.0):
+    """(trials, 2 channels, bins) ON/OFF inputs of the raw grid (trials, samples, channels)
+    averaged over bins of bin_ms, standardised on the training trials (see `analog`)."""
+    per_bin = int(round(bin_ms * rate_hz / 1000.0))
+    bins = raw.shape[1] // per_bin
+    X = raw[:, : bins * per_bin].reshape(len(raw), bins, per_bin, -1).mean(axis=2)
+    mean = X[train].mean(axis=(0, 1))
+    std = np.maximum(X[train].std(axis=(0, 1)), 1e-6)
+    z = ((X - mean) / std).transpose(0, 2, 1)
+    return np.concatenate([np.maximum(z, 0), np.maximum(-z, 0)], axis=1).astype(np.float32)
+
+
 def main(cfg):
     name, task = cfg.pop("name"), cfg.pop("task", "object")
     source = Source(cfg.pop("data"))
-    inputs = source.spikes(task, cfg.pop("sensors", "all"), cfg.pop("bin_ms", None))
+    sensors, bin_ms = cfg.pop("sensors", "all"), cfg.pop("bin_ms", None)
+    analog = cfg.pop("analog", False)
+    inputs = source.raw(task, sensors) if analog else source.spikes(task, sensors, bin_ms)
     train, test = split(inputs.y, 0.7, cfg.pop("repeat", 0))
-    X = INPUT_TRANSFORMS[cfg.pop("input", "raw")](inputs.X, inputs.X[train])
+    if analog:
+        X = analog_inputs(inputs.X, train, bin_ms or 40.0)
+    else:
+        X = INPUT_TRANSFORMS[cfg.pop("input", "raw")](inputs.X, inputs.X[train])
     torch.set_num_threads(cfg.pop("threads", 1))
     options = {"epochs": cfg.pop("epochs", 12), "patience": 100, "seed": 0}
     for key in ("learning_rate", "batch_size"):
@@ -211,6 +233,8 @@ def main(cfg):
             options[key] = cfg.pop(key)
     if cfg.pop("lava", False):
         options["settings"] = dict(networks.LAVA_DL_SETTINGS)
+    if analog:
+        options["settings"] = {"input_gain": False}
     weight_decay = cfg.pop("weight_decay", 0.0)
     if weight_decay:
         adamw = torch.optim.AdamW
