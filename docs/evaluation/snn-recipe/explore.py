@@ -32,6 +32,15 @@ commit that runs it:
                     part, and split into an ON and an OFF input (relu(z), relu(-z)); the
                     input gains are off (they equalise spike counts). It asks how well the
                     paper's network does without the receptor encoding's losses.
+    currents        with data a spike tensor and dataset its trials' folder: each touch
+                    receptor's input current (what its Izhikevich neuron receives,
+                    encoders/hand.py), held between samples and averaged over each bin, in
+                    place of its spikes; the spindles' spikes stay. It asks whether the
+                    spikes lose what the currents hold (the neurons' thresholds and rate
+                    code) or the currents already lost it (gains, |x|, derivatives).
+    raw_proprio     with currents: the spindles' rows too are replaced, by the stretch
+                    sensors' raw angle and stretch (the baselines' channels) averaged over
+                    each bin, so that only the touch receptors' currents differ from analog
 """
 
 import json
@@ -215,6 +224,38 @@ def analog_inputs(raw, train, bin_ms, rate_hz=350.0):
     return np.concatenate([np.maximum(z, 0), np.maximum(-z, 0)], axis=1).astype(np.float32)
 
 
+def current_inputs(X, channels, folder, bin_ms):
+    """X (trials, channels, bins) with each touch receptor's row replaced by its binned input
+    current (see `currents`); the trials are the folder's, in its order."""
+    from neurohand.dataset import open_dataset
+    from neurohand.encoders.hand import HandEncoder
+    from neurohand.encoders.trial import hand_streams
+
+    dataset = open_dataset(folder)
+    if len(dataset) != len(X):
+        raise SystemExit("currents: the folder and the tensor hold different trials")
+    encoder = HandEncoder(threads=1)
+    names = encoder.layout.neuron_names()
+    rows = {name: k for k, name in enumerate(channels)}
+    steps = X.shape[2] * int(bin_ms)
+    grid = (np.arange(steps) + 0.5) / 1000.0  # the 1 ms steps' midpoints
+    out = X.astype(np.float32).copy()
+    for i in range(len(dataset)):
+        trial = dataset.load(i)
+        for name, (t, values) in hand_streams(trial, encoder.layout).items():
+            src = encoder.sources[name]
+            src.previous = None  # each trial's first sample starts its RA neurons afresh
+            cur = src.currents(np.asarray(t, np.float64), np.asarray(values, np.float64))
+            held = np.searchsorted(np.asarray(t), grid, side="right") - 1
+            signal = np.where(held[:, None] >= 0, cur[np.maximum(held, 0)], 0.0)
+            binned = signal.reshape(X.shape[2], int(bin_ms), -1).mean(axis=1)
+            for j in range(src.n_neurons):
+                row = rows.get(names[src.first_neuron + j])
+                if row is not None:
+                    out[i, row] = binned[:, j]
+    return out
+
+
 def main(cfg):
     name, task = cfg.pop("name"), cfg.pop("task", "object")
     source = Source(cfg.pop("data"))
@@ -226,6 +267,17 @@ def main(cfg):
         X = analog_inputs(inputs.X, train, bin_ms or 40.0)
     else:
         X = INPUT_TRANSFORMS[cfg.pop("input", "raw")](inputs.X, inputs.X[train])
+    if cfg.pop("currents", False):
+        folder = cfg.pop("dataset")
+        X = current_inputs(X, inputs.channels, folder, inputs.spec["bin_ms"])
+        if cfg.pop("raw_proprio", False):
+            raw = Source(folder).raw(task, "proprio").X  # (trials, 350 Hz samples, 10)
+            per_bin = int(round(inputs.spec["bin_ms"] * 0.35))
+            bins = min(X.shape[2], raw.shape[1] // per_bin)
+            binned = raw[:, : bins * per_bin].reshape(len(raw), bins, per_bin, -1).mean(axis=2)
+            rows = [k for k, name in enumerate(inputs.channels) if name.startswith("stretch")]
+            X[:, rows, :bins] = np.maximum(binned.transpose(0, 2, 1), 0.0)
+            X[:, rows, bins:] = 0.0
     torch.set_num_threads(cfg.pop("threads", 1))
     options = {"epochs": cfg.pop("epochs", 12), "patience": 100, "seed": 0}
     for key in ("learning_rate", "batch_size"):
