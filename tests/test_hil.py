@@ -67,12 +67,14 @@ def test_every_spike_of_an_intact_frame_is_placed_but_those_before_a_session(fau
 # The heavier line: one bit in 1000 flipped and one byte in 100 dropped, so one HELLO
 # in 17 arrives intact and a SESSION frame three times in five. The reset comes at 12 s so
 # that the first session (a HELLO, asked for every 100 ms) is in before it but in one run in
-# a thousand; after it, SESSION frames follow the new session.
+# a thousand; after it, SESSION frames follow the new session. The run goes on 18 s after
+# the reset: the drift is fitted afresh in each session, and 8 s of pings on this line once
+# gave an estimate 62 ppm off (18 s: within 13 ppm in every run seen).
 HEAVY_FAULTS = "ber=1e-3,drop=1e-2,reset_at=12,nack_sensor=2"
 
 
 def test_a_heavier_line_loses_no_session_and_counts_every_loss():
-    r = run_hil(duration=20, faults=HEAVY_FAULTS, seed=15)
+    r = run_hil(duration=30, faults=HEAVY_FAULTS, seed=15)
     assert r["firmware_crashes"] == [] and r["spikes_misattributed"] == 0
     assert r["device_resets"] == 1 and r["resets_recovered"] == 1
     assert r["frames_lost_reported"] == r["frames_lost_actual"] - r["frames_lost_unobservable"]
