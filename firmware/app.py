@@ -22,7 +22,7 @@ import micropython
 from drivers.tca9548a import TCA9548A
 from link import open_link
 from schedule import Schedule
-from sensors import build_fingers
+from sensors import FingerBank, build_fingers
 from shared_protocol import messages
 from shared_protocol.constants import (
     ACK_BAD_ARGUMENT,
@@ -84,6 +84,7 @@ class Device:
         )
         self.mux = TCA9548A(self.i2c, config.MUX_ADDRESS)
         self.fingers = build_fingers(config, self.i2c, load_calibration(config))
+        self.bank = FingerBank(self.fingers, self.mux)
         n = len(self.fingers)
         # The fastest rate this hand can hold: the sensors' own limit, and the bus busy for
         # at most 1/BUS_SHARE of the slot (the rest is the encoder's, the link's and the
@@ -94,7 +95,8 @@ class Device:
         )
         rate_mhz = min(max(config.SAMPLE_RATE_MHZ, MIN_SAMPLE_RATE_MHZ), self.max_rate_mhz)
         self.schedule = Schedule(rate_mhz, config.TICK_US)
-        self.encoder = SpindleEncoder(n, config.SPINDLE, self.schedule.next_period_us())
+        self.rate_hz = rate_mhz // 1000  # for the sensors' own rate setting
+        self.encoder = SpindleEncoder(n, config.SPINDLE, self.schedule.period_us)
         self.lengths = array("i", [0] * n)  # each sample's normalised lengths, Q12
         self.present = bytearray(n)  # 1 where the sensor answered
         spike_log = open(config.SPIKE_LOG_PATH, "wb") if config.SPIKE_LOG_PATH else None
@@ -253,7 +255,8 @@ class Device:
 
     def _set_rate(self, rate_mhz):
         self.schedule.set_rate(rate_mhz)
-        self.encoder.set_period(self.schedule.next_period_us())
+        self.rate_hz = rate_mhz // 1000
+        self.encoder.set_period(self.schedule.period_us)
         depth = self._window_depth()
         if depth > self.windows.depth:
             n = 2 * len(self.fingers)
@@ -267,30 +270,23 @@ class Device:
 
     @micropython.native
     def sample(self):
-        rate_hz = self.schedule.rate_mhz // 1000
-        now_ms = time.ticks_ms()
-        mux = self.mux
         lengths = self.lengths
         present = self.present
-        answered = 0
-        i = 0
-        for f in self.fingers:
-            if f.sample(mux, rate_hz, now_ms):
-                lengths[i] = f.l_q12
-                present[i] = 1
-                answered += 1
-            else:
-                present[i] = 0
-            i += 1
+        answered = self.bank.sample(lengths, present, self.rate_hz)
         self.encoder.update(lengths, present)
         if answered == 0:
             self.bus_failures += 1
             if self.bus_failures % 50 == 1:
                 self._recover_bus()
-        else:
+        elif self.bus_failures:
             self.bus_failures = 0
         if self.raw_on:
             self._send_raw_sample()
+
+    def use_bus(self, i2c):
+        """Put the mux and every sensor on another bus (a test's, a benchmark's)."""
+        self.i2c = i2c
+        self.bank.use_bus(i2c)
 
     def _recover_bus(self):
         """Every sensor failing at once is the bus, not the sensors: clock SCL nine times
@@ -311,16 +307,20 @@ class Device:
         """The work of one due slot; skips (and counts) slots the loop was too late for,
         carrying the spike trains through them at the last rates."""
         schedule = self.schedule
-        period = schedule.next_period_us()
-        while schedule.late_us(time.ticks_us()) >= period:
-            self._spikes(period)
+        while schedule.late_us(time.ticks_us()) >= schedule.period_us:
+            self._spikes()
             schedule.advance()
             self.status.missed_samples += 1
-            period = schedule.next_period_us()
+        self.step()
+
+    @micropython.native
+    def step(self):
+        """A sample slot's work: read and encode the sensors (when streaming), draw the
+        slot's spikes, send the windows that closed, move to the next slot."""
         if self.streaming:
             self.sample()
-        self._spikes(period)
-        schedule.advance()
+            self._spikes()
+        self.schedule.advance()
 
     @micropython.native
     def timed_slot(self):
@@ -338,14 +338,19 @@ class Device:
         self.step_peak_us = 0
 
     @micropython.native
-    def _spikes(self, period):
+    def _spikes(self):
+        """Draw the current slot's spikes and send the windows that end before the next."""
         if not self.streaming:
             return
         s = self.schedule
-        self.encoder.period_us = period
-        self.encoder.emit(s.tick, s.sub_us, s.tick_us, self.windows)
-        end_us = s.sub_us + period
-        self.windows.flush_before(s.tick + end_us // s.tick_us)
+        tick = s.tick
+        sub_us = s.sub_us
+        tick_us = s.tick_us
+        period = s.period_us
+        encoder = self.encoder
+        encoder.period_us = period
+        encoder.emit(tick, sub_us, tick_us, self.windows)
+        self.windows.flush_before(tick + (sub_us + period) // tick_us)
 
     # --- the loop -----------------------------------------------------------------------
 

@@ -25,27 +25,25 @@ class Schedule:
         self._period = 1_000_000_000 // rate_mhz
         self._remainder = 1_000_000_000 % rate_mhz
         self._carry = 0
-
-    @micropython.native
-    def next_period_us(self):
-        """Length of the current slot in microseconds (the base period, one more when the
-        remainder has built up)."""
-        if self._carry + self._remainder >= self.rate_mhz:
-            return self._period + 1
-        return self._period
+        self.period_us = self._period  # the current slot's length: the base period, one
+        # more in the slots where the remainder has built up (see advance)
 
     @micropython.native
     def advance(self):
-        """Move to the next slot; returns the length of the slot just left."""
-        period = self._period
-        self._carry += self._remainder
-        if self._carry >= self.rate_mhz:
-            self._carry -= self.rate_mhz
-            period += 1
+        """Move to the next slot (period_us becomes its length); returns the length of the
+        slot just left."""
+        period = self.period_us
+        carry = self._carry + self._remainder
+        rate = self.rate_mhz
+        if carry >= rate:
+            carry -= rate
+        self._carry = carry
+        self.period_us = self._period + (1 if carry + self._remainder >= rate else 0)
         self.due_us = time.ticks_add(self.due_us, period)
         sub = self.sub_us + period
-        self.tick += sub // self.tick_us
-        self.sub_us = sub % self.tick_us
+        tick_us = self.tick_us
+        self.tick += sub // tick_us
+        self.sub_us = sub % tick_us
         self.slots += 1
         return period
 

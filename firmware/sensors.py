@@ -6,11 +6,14 @@ to a limit, and comes back as soon as a retry reads it.
 """
 
 import time
+from array import array
 
 import micropython
+from micropython import const
 
 from drivers.ads1115 import ADS1115
-from drivers.bendlabs import COUNTS_PER_UNIT, BendLabsOneAxis
+from drivers.bendlabs import COUNTS_PER_UNIT, BendLabsOneAxis, read_sample
+from shared_protocol.compat import ptr8, ptr16, ptr32
 from shared_protocol.constants import (
     NO_CHANNEL,
     QTY_ANGLE_DEG,
@@ -114,7 +117,7 @@ class Finger:
             self._select(mux)
             self.driver.begin(rate_hz)
         except (OSError, ValueError):
-            self._fault(now_ms)
+            self.fault(now_ms)
 
     @micropython.native
     def sample(self, mux, rate_hz, now_ms):
@@ -126,7 +129,7 @@ class Finger:
                 self._select(mux)
                 self.driver.setup(rate_hz)
             except OSError:
-                self._fault(now_ms)
+                self.fault(now_ms)
                 return False
         driver = self.driver
         try:
@@ -135,7 +138,7 @@ class Finger:
             if not driver.read():
                 return False
         except OSError:
-            self._fault(now_ms)
+            self.fault(now_ms)
             return False
         if self.state != SENSOR_OK:
             self.state = SENSOR_OK
@@ -143,7 +146,8 @@ class Finger:
         self.l_q12 = ((driver.stretch_raw - self.rest) << 12) // self.span
         return True
 
-    def _fault(self, now_ms):
+    def fault(self, now_ms):
+        """The sensor did not answer: mark it faulted, and retry after the back-off."""
         if self.state == SENSOR_OK:
             self.faults += 1
             self.state = SENSOR_FAULTED
@@ -151,6 +155,97 @@ class Finger:
         else:
             self.backoff_ms = min(2 * self.backoff_ms, self.retry_max)
         self.retry_at_ms = time.ticks_add(now_ms, self.backoff_ms)
+
+
+_NO_CHANNEL = const(255)  # NO_CHANNEL, as viper sees it
+_SIGNED = const(0x20000000)  # offset of signed values behind viper's unsigned loads
+
+
+class FingerBank:
+    """Every finger's sensor read in one pass: the sample slot's hot path.
+
+    A Bend Labs sensor that is up is read here, in viper, with its driver's read_sample:
+    the mux select, the packets, the normalised length, and no method call per sensor
+    (on the ESP32 each call and attribute lookup costs about as much as an I2C transfer's
+    setup). Any other sensor, and a faulted one (its retries and back-off), goes through
+    its Finger's sample(). The mux and the sensors share the bus the Fingers were built on
+    (use_bus changes it for all).
+    """
+
+    def __init__(self, fingers, mux):
+        n = len(fingers)
+        self.fingers = fingers
+        self.mux = mux
+        self.n = n
+        self.rx = bytearray(3)
+        self.raws = [f.driver.raw if f.kind == SENSOR_BENDLABS_1AXIS else None for f in fingers]
+        self.selects = [bytearray([mux.control(f.channel & 7)]) for f in fingers]
+        self.channels = bytearray(f.channel for f in fingers)
+        self.addresses = bytearray(f.driver.address if f.kind == SENSOR_BENDLABS_1AXIS else 0
+                                   for f in fingers)  # fmt: skip
+        # rest and span of each sensor's calibration (+ _SIGNED), for the normalised length
+        self.calibration = array("i", [0] * (2 * n))
+        for i, f in enumerate(fingers):
+            self.calibration[2 * i] = f.rest + _SIGNED
+            self.calibration[2 * i + 1] = f.span + _SIGNED
+        self.fast = bytearray(n)  # 1: a Bend Labs sensor that is up, read in the loop
+        self.use_bus(mux.i2c)
+
+    def use_bus(self, i2c):
+        """Put the mux, every sensor and this loop on another bus (a test's, a benchmark's)."""
+        self.i2c = self.mux.i2c = i2c
+        for i, f in enumerate(self.fingers):
+            if f.kind == SENSOR_BENDLABS_1AXIS:
+                f.driver.i2c = i2c
+            else:
+                f.driver.adc.i2c = i2c
+            self.fast[i] = f.kind == SENSOR_BENDLABS_1AXIS and f.state == SENSOR_OK
+
+    @micropython.viper
+    def sample(self, lengths_buf, present_buf, rate_hz: int) -> int:
+        """Read every sensor: lengths[i] (an array("i"), Q12) and present[i] = 1 where
+        sensor i answered, present[i] = 0 where not. Returns how many answered."""
+        fingers = self.fingers
+        fast = ptr8(self.fast)
+        channels = ptr8(self.channels)
+        addresses = ptr8(self.addresses)
+        calibration = ptr32(self.calibration)
+        lengths = ptr32(lengths_buf)
+        present = ptr8(present_buf)
+        selects = self.selects
+        raws = self.raws
+        i2c = self.i2c
+        mux_address = self.mux.address
+        rx = self.rx
+        read = read_sample
+        answered = 0
+        for i in range(int(self.n)):
+            got = 0
+            if fast[i]:
+                raw = raws[i]
+                try:
+                    if channels[i] != _NO_CHANNEL:
+                        i2c.writeto(mux_address, selects[i])
+                    got = int(read(i2c, addresses[i], rx, raw))
+                except OSError:
+                    fast[i] = 0
+                    fingers[i].fault(time.ticks_ms())
+                if got:
+                    stretch = int(ptr16(raw)[1])
+                    if stretch >= 32768:  # viper loads do not sign-extend
+                        stretch -= 65536
+                    rest = int(calibration[2 * i]) - _SIGNED
+                    span = int(calibration[2 * i + 1]) - _SIGNED
+                    lengths[i] = ((stretch - rest) << 12) // span  # as Finger.sample
+            else:
+                f = fingers[i]
+                if f.sample(self.mux, rate_hz, time.ticks_ms()):
+                    got = 1
+                    lengths[i] = int(f.l_q12)
+                    fast[i] = 1 if f.kind == SENSOR_BENDLABS_1AXIS else 0
+            present[i] = got
+            answered += got
+        return answered
 
 
 _KINDS = {"bendlabs": SENSOR_BENDLABS_1AXIS, "ads1115": SENSOR_ADS1115}

@@ -50,6 +50,7 @@ _US_HZ16_PER_UNIT = const(3906)
 _SMALL_INT = const(0x3FFFFFFF)  # 2**30 - 1
 _DS_MAX = const(16384)  # largest stretch step per sample, Q8 (64 mm): a glitch, not a finger
 _L_MAX = const(8192)  # normalised length clamp, Q12 (twice full flexion)
+_SPIKE_BATCH = const(64)  # spikes handed to the sink at once (a 150 Hz sample has <= 34)
 
 # The fixed-point coefficients, one array('i') that the viper code reads through a pointer
 # (one attribute lookup per call instead of one per coefficient). All are non-negative
@@ -101,17 +102,6 @@ def draw_exp() -> int:
 
 
 @micropython.viper
-def pow06_q10(v_q8: int) -> int:
-    """|v| ** 0.6 in Q10, v in mm/s Q8."""
-    x = (v_q8 if v_q8 >= 0 else 0 - v_q8) >> 5  # mm/s in 1/8
-    shift = 0
-    while x >= 1024:
-        x >>= 5
-        shift += 3
-    return int(ptr16(_POW06)[x]) << shift
-
-
-@micropython.viper
 def _mul_div(a: int, b: int, c: int) -> int:
     """a * b // c, exact, for 0 <= a <= c < 2**22 and 0 <= b < 2**21, with every
     intermediate below 2**30: long division of a * b by c in three 7-bit digits of b."""
@@ -135,6 +125,8 @@ class SpindleEncoder:
         self.live = bytearray(n_sensors)  # 0: no previous sample (sensor new or faulted)
         self.rate_q4 = array("i", [0] * n)  # Hz x 16, for the Poisson step
         self.need = array("i", [draw_exp() for _ in range(n)])
+        self.spike_neurons = bytearray(_SPIKE_BATCH)  # emit's output, see emit
+        self.spike_ticks = array("i", [0] * _SPIKE_BATCH)
         self.k = array("i", [0] * _N_COEFFICIENTS)
         self.params = {}
         self.period_us = period_us
@@ -202,6 +194,7 @@ class SpindleEncoder:
         alpha = int(k[_ALPHA])
         gain = int(k[_IA_VEL])
         top = int(k[_MAX])
+        pow06 = ptr16(_POW06)
         for i in range(int(self.n_sensors)):
             if not here[i]:
                 live[i] = 0
@@ -230,7 +223,14 @@ class SpindleEncoder:
                 live[i] = 1
             s_state[i] = s + _SIGNED
             v_state[i] = v + _SIGNED
-            p = int(pow06_q10(v))
+            # p = |v| ** 0.6 in Q10: q is |v| in 1/8 mm/s, scaled down by 32 (the result up
+            # by 32 ** 0.6 = 8 exactly) until it fits the table
+            q = (v if v >= 0 else 0 - v) >> 5
+            shift = 0
+            while q >= 1024:
+                q >>= 5
+                shift += 3
+            p = int(pow06[q]) << shift
             vel = (p >> 10) * gain + (((p & 1023) * gain) >> 10)  # gain * p >> 10, split
             ia = int(k[_IA0]) - _SIGNED + (((int(k[_IA_LEN]) - _SIGNED) * s) >> 8)
             ia += int(k[_FUS_IA]) + (vel if v >= 0 else 0 - vel)
@@ -242,20 +242,30 @@ class SpindleEncoder:
     @micropython.viper
     def emit(self, tick: int, sub_us: int, tick_us: int, sink) -> int:
         """Draw the spikes of the interval of period_us starting at session time
-        tick * tick_us + sub_us, with the current rates; sink.add(neuron, tick) for each,
-        in time order per neuron. Returns the number of spikes.
+        tick * tick_us + sub_us, with the current rates, and hand them to
+        sink.add_spikes(neurons, ticks, n) (the first n entries of a bytearray and an
+        array("i"), in time order per neuron; called once per _SPIKE_BATCH spikes and for
+        the rest at the end). Returns the number of spikes.
 
         lam, the interval's intensity, is rate x period split at _US_HZ16_PER_UNIT (exact,
         < 2**22). A spike's place in the interval, used x period // lam, is one product when
         that fits a small int (always at 62 samples/s and faster) and _mul_div's long
-        division otherwise: the same integers either way."""
+        division otherwise: the same integers either way. The next Exp(1) need is
+        draw_exp's, inline (a call per spike would cost more than the draw)."""
         period = int(self.period_us)
         period_hi = period // _US_HZ16_PER_UNIT
         period_lo = period - period_hi * _US_HZ16_PER_UNIT
         lam_exact = _SMALL_INT // period
         need = ptr32(self.need)
         rates = ptr32(self.rate_q4)
+        neurons_out = self.spike_neurons
+        ticks_out = self.spike_ticks
+        neurons = ptr8(neurons_out)
+        ticks = ptr32(ticks_out)
+        table = ptr16(_EXP)
+        rand = getrandbits
         count = 0
+        n = 0
         for j in range(2 * int(self.n_sensors)):
             rate = rates[j]
             lam = rate * period_hi + (rate * period_lo) // _US_HZ16_PER_UNIT
@@ -269,8 +279,20 @@ class SpindleEncoder:
                     at = used * period // lam
                 else:
                     at = int(_mul_div(used, period, lam))
-                sink.add(j, tick + (sub_us + at) // tick_us)
-                count += 1
-                left = int(draw_exp())
+                neurons[n] = j
+                ticks[n] = tick + (sub_us + at) // tick_us
+                n += 1
+                if n == _SPIKE_BATCH:
+                    sink.add_spikes(neurons_out, ticks_out, n)
+                    count += n
+                    n = 0
+                u = int(rand(2 * _EXP_BITS))
+                i = u >> _EXP_BITS
+                a = int(table[i])
+                left = a + (((int(table[i + 1]) - a) * (u & _EXP_MASK)) >> _EXP_BITS)
+                if left <= 0:
+                    left = 1
             need[j] = left - (lam - used)
-        return count
+        if n:
+            sink.add_spikes(neurons_out, ticks_out, n)
+        return count + n

@@ -12,8 +12,8 @@ from array import array
 import micropython
 from micropython import const
 
-from shared_protocol.compat import ptr32
-from shared_protocol.sender import SpikeWindow, place_spike
+from shared_protocol.compat import ptr8, ptr16, ptr32
+from shared_protocol.sender import SpikeWindow
 
 _FIRST = const(0)  # index of the oldest open window (window k starts at k * window_ticks)
 _WINDOW = const(1)  # ticks per window
@@ -65,30 +65,47 @@ class WindowRing:
         self._state[_FIRST] = tick // self.window_ticks
 
     @micropython.viper
-    def add(self, neuron: int, tick: int):
+    def add_spikes(self, neurons_buf, ticks_buf, n: int):
+        """Place spikes neurons[i] at ticks[i], i < n (a bytearray and an array("i"), in time
+        order per neuron: the spindle encoder's emit), each in the window of its tick."""
         state = ptr32(self._state)
+        neurons = ptr8(neurons_buf)
+        ticks = ptr32(ticks_buf)
         w = int(state[_WINDOW])
         depth = int(state[_DEPTH])
         first = int(state[_FIRST])
-        k = tick // w
-        if k - first >= depth or k < first:
-            state[_DROPPED] = int(state[_DROPPED]) + 1  # cannot happen with depth from the period
-            return
-        train = (k % depth) * int(state[_NEURONS]) + neuron
-        if int(place_spike(self._counts, self._positions, train, w, tick - k * w)):
-            state[_SPIKES] = int(state[_SPIKES]) + 1
-        else:
-            state[_DROPPED] = int(state[_DROPPED]) + 1
+        n_neurons = int(state[_NEURONS])
+        counts = ptr16(self._counts)
+        positions = ptr8(self._positions)
+        placed = 0
+        for i in range(n):
+            tick = int(ticks[i])
+            k = tick // w
+            if k - first >= depth or k < first:
+                continue  # cannot happen with depth from the period; counted as dropped
+            offset = tick - k * w
+            train = (k % depth) * n_neurons + int(neurons[i])
+            # sender.place_spike's rule, inline (a call per spike would cost more): one
+            # spike per tick, appended in time order
+            count = int(counts[train])
+            at = train * w
+            if count and int(positions[at + count - 1]) >= offset:
+                continue  # merged into the spike in that tick: counted as dropped
+            positions[at + count] = offset
+            counts[train] = count + 1
+            placed += 1
+        state[_SPIKES] = int(state[_SPIKES]) + placed
+        state[_DROPPED] = int(state[_DROPPED]) + n - placed
 
-    @micropython.native
-    def flush_before(self, tick):
+    @micropython.viper
+    def flush_before(self, tick: int):
         """Send every window that ends at or before tick."""
-        state = self._state
-        w = self.window_ticks
-        while (state[_FIRST] + 1) * w <= tick:
-            first = state[_FIRST]
-            window = self.windows[first % self.depth]
-            if self.spike_log is not None:
+        state = ptr32(self._state)
+        w = int(state[_WINDOW])
+        while (int(state[_FIRST]) + 1) * w <= tick:
+            first = int(state[_FIRST])
+            window = self.windows[first % int(state[_DEPTH])]
+            if self.spike_log:  # a file, or None
                 self._log(first * w, window)  # before sending: a reset may cut in
             self.sender.send_spikes(first * w, window)
             window.clear()

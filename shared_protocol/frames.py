@@ -11,7 +11,7 @@ sending a frame allocates nothing.
 from . import cobs
 from .compat import micropython
 from .constants import CRC_SIZE, HEADER_SIZE, MAX_BODY, MAX_PAYLOAD, MAX_WIRE, PROTOCOL_VERSION
-from .crc16 import crc16
+from .crc16 import INITIAL, _crc16
 
 
 def new_body():
@@ -33,10 +33,15 @@ def finish_into(body, payload_len, frame_type, seq, wire, wire_start=0):
     body[0] = (PROTOCOL_VERSION << 4) | frame_type
     body[1] = seq & 0xFF
     n = HEADER_SIZE + payload_len
-    crc = crc16(body, 0, n)
+    m = n + CRC_SIZE
+    # cobs.encode_into's check (encoded_size_max and the delimiter) inline, and the work of
+    # crc16() and cobs.encode_into() called directly: the calls cost more than the checks
+    if m > len(body) or wire_start + m + m // 254 + 2 > len(wire):
+        raise ValueError("frame buffers too small")
+    crc = _crc16(body, 0, n, INITIAL)
     body[n] = crc & 0xFF
     body[n + 1] = crc >> 8
-    end = cobs.encode_into(body, n + CRC_SIZE, wire, wire_start)
+    end = cobs._encode(body, m, wire, wire_start)
     wire[end] = 0
     return end + 1
 

@@ -43,9 +43,10 @@ class SpikeWindow:
         self.positions = bytearray(n_neurons * window) if positions is None else positions
         self.merged = 0  # spikes dropped because their neuron had already spiked in that tick
 
+    @micropython.viper
     def clear(self):
-        counts = self.counts
-        for i in range(self.n_neurons):
+        counts = ptr16(self.counts)
+        for i in range(int(self.n_neurons)):
             counts[i] = 0
 
     def add(self, neuron, offset):
@@ -81,6 +82,7 @@ class FrameSender:
         self._group_for_window = 0
         self._group = 0
 
+    @micropython.native
     def _send(self, frame_type, payload_end):
         n = frames.finish_into(
             self.body, payload_end - HEADER_SIZE, frame_type, self.seq, self.wire
@@ -107,7 +109,8 @@ class FrameSender:
             count = n - first
             if count > self._group:
                 count = self._group
-            end = spikes.encode_into(
+            # spikes.encode_into's work, called directly (it only fills in defaults)
+            end = spikes._encode(
                 self.body,
                 HEADER_SIZE,
                 t0,
@@ -115,9 +118,9 @@ class FrameSender:
                 window.positions,
                 window.window,
                 window.window,
-                n,
                 first,
                 count,
+                1 if count == n else 0,
             )
             sent += self._send(SPIKES, end)
             first += count

@@ -62,21 +62,19 @@ def extremes(rate_mhz, samples, corner):
     at the end of its range that `corner` names (high or low) and the wild bus."""
     device, _ = bench.build(rate_mhz, bench.NullLink())
     wild = WildBus()
-    device.i2c = device.mux.i2c = wild
-    for f in device.fingers:
-        f.driver.i2c = wild
+    device.use_bus(wild)
     for i, (low, high) in enumerate(ENCODER_PARAM_RANGES):
         value = high if corner == "high" else low
         if ENCODER_PARAM_NAMES[i] == "rate_max_hz":
             value = high  # spikes to carry
         assert device._obey(0, CMD_ENCODER_PARAM, (i, value)) == ACK_OK
     for _ in range(200):
-        bench.step(device)
+        device.step()
     gc.collect()
     gc.disable()
     before = gc.mem_alloc()
     for _ in range(samples):
-        bench.step(device)
+        device.step()
     allocated = gc.mem_alloc() - before
     gc.enable()
     return {"heap_bytes": allocated, "samples": samples, "spikes": device.windows.spikes}
@@ -107,9 +105,7 @@ def measured_limit(extra_us):
     """The rate commands a device accepts after measuring its own (slowed) sample steps."""
     device, _ = bench.build(150_000, bench.NullLink())
     slow = SlowBus(extra_us)
-    device.i2c = device.mux.i2c = slow
-    for f in device.fingers:
-        f.driver.i2c = slow
+    device.use_bus(slow)
     for _ in range(20):
         device.schedule.due_us = time.ticks_us()  # due now: each slot is one sample step
         device.timed_slot()

@@ -37,12 +37,13 @@ class SpikeRecorder:
     def __init__(self):
         self.spikes = []
 
-    def add(self, neuron, tick):
-        self.spikes.append((neuron, tick))
+    def add_spikes(self, neurons, ticks, n):
+        for i in range(n):
+            self.spikes.append((neurons[i], ticks[i]))
 
 
 class NullSink:
-    def add(self, neuron, tick):
+    def add_spikes(self, neurons, ticks, n):
         pass
 
 

@@ -23,7 +23,7 @@ from shared_protocol.constants import ENCODER_PARAM_NAMES, ENCODER_PARAM_RANGES
 
 SMALL_INT = 2**30
 HOT = {
-    "spindle.py": ("draw_exp", "pow06_q10", "_mul_div", "update", "emit"),
+    "spindle.py": ("draw_exp", "_mul_div", "update", "emit"),
     "spikes.py": ("_count_k", "_encode"),
     "crc16.py": ("_crc16",),
     "cobs.py": ("_encode",),
@@ -88,8 +88,8 @@ class _Sink:
     def __init__(self):
         self.spikes = 0
 
-    def add(self, neuron, tick):
-        self.spikes += 1
+    def add_spikes(self, neurons, ticks, n):
+        self.spikes += n
 
 
 def _corner(which):

@@ -8,10 +8,13 @@ driver.
 """
 
 import time
+from array import array
 
 import micropython
+from micropython import const
 
 from drivers import bus_bits
+from shared_protocol.compat import ptr8, ptr16
 
 CMD_RUN = 0
 CMD_SPS = 1
@@ -24,10 +27,10 @@ CMD_READ_STRETCH = 8
 CMD_SHUTDOWN = 9
 CMD_GET_DEV_ID = 10
 
-PACKET_SAMPLE = 0
-PACKET_FW_VER = 1
-PACKET_DEV_ID = 2
-PACKET_STRETCH = 3
+PACKET_SAMPLE = const(0)
+PACKET_FW_VER = const(1)
+PACKET_DEV_ID = const(2)
+PACKET_STRETCH = const(3)
 
 ONE_AXIS = 1
 COUNTS_PER_UNIT = 64  # degrees or mm
@@ -42,8 +45,15 @@ class BendLabsOneAxis:
         self.address = address
         self._cmd = bytearray(3)
         self._rx = bytearray(3)
-        self.angle_raw = 0  # degrees * 64, of the last read
-        self.stretch_raw = 0  # mm * 64, of the last read
+        self.raw = array("h", [0, 0])  # angle (degrees * 64) and stretch (mm * 64), last read
+
+    @property
+    def angle_raw(self):
+        return self.raw[0]
+
+    @property
+    def stretch_raw(self):
+        return self.raw[1]
 
     def command(self, code, a=0, b=0):
         cmd = self._cmd
@@ -112,26 +122,34 @@ class BendLabsOneAxis:
         """Bus clocks of one read(): two 3-byte packets."""
         return 2 * bus_bits(3)
 
-    @micropython.native
     def read(self):
         """Take one sample: an angle packet and a stretch packet. Returns True when both
         arrived; OSError from the bus when the sensor does not answer."""
-        got = 0
-        rx = self._rx
-        i2c = self.i2c
-        address = self.address
-        for _ in range(3):
-            i2c.readfrom_into(address, rx)
-            kind = rx[0]
-            value = rx[1] | (rx[2] << 8)
-            if value & 0x8000:  # int16, little-endian
-                value -= 65536
-            if kind == PACKET_SAMPLE:
-                self.angle_raw = value
-                got |= 1
-            elif kind == PACKET_STRETCH:
-                self.stretch_raw = value
-                got |= 2
-            if got == 3:
-                return True
-        return False
+        return bool(read_sample(self.i2c, self.address, self._rx, self.raw))
+
+
+@micropython.viper
+def read_sample(i2c, address: int, rx_buf, raw_buf) -> int:
+    """A polled sample of the sensor at address: read packets into rx_buf (3 bytes) until
+    an angle and a stretch packet arrived (three reads at most), their values in raw_buf
+    (an array("h"): angle, stretch). Returns 1 when both came, else 0; the bus's OSError
+    when the sensor does not answer. A function of its arguments, so that the sample
+    loop (sensors.FingerBank) reads every sensor without a method call per sensor."""
+    rx = ptr8(rx_buf)
+    raw = ptr16(raw_buf)
+    got = 0
+    for _ in range(3):
+        i2c.readfrom_into(address, rx_buf)
+        kind = int(rx[0])
+        value = int(rx[1]) | (int(rx[2]) << 8)  # int16, little-endian
+        if value >= 32768:
+            value -= 65536
+        if kind == PACKET_SAMPLE:
+            raw[0] = value
+            got |= 1
+        elif kind == PACKET_STRETCH:
+            raw[1] = value
+            got |= 2
+        if got == 3:
+            return 1
+    return 0

@@ -19,8 +19,14 @@ class TCA9548A:
     def select(self, channel):
         """Connect only `channel` (0..7) to the upstream bus. Written every time rather than
         cached: after a glitch the chip may have reset to all-off without telling us."""
-        self._buf[0] = 1 << channel
+        self._buf[0] = self.control(channel)
         self.i2c.writeto(self.address, self._buf)
+
+    @staticmethod
+    def control(channel):
+        """The control register's value that connects only `channel`: what select() writes,
+        for a loop that writes it to the chip's address itself."""
+        return 1 << channel
 
     def disable_all(self):
         self._buf[0] = 0

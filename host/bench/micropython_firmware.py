@@ -68,34 +68,23 @@ def build(rate_mhz, link):
     device = app.Device(config)
     device.windows.spike_log = None
     fake = FakeI2C()
-    device.i2c = fake
-    device.mux.i2c = fake
-    for f in device.fingers:
-        f.driver.i2c = fake
+    device.use_bus(fake)
     if rate_mhz != device.schedule.rate_mhz:
         device._set_rate(rate_mhz)
     device.sender.write = link.write
     return device, fake
 
 
-def step(device):
-    schedule = device.schedule
-    period = schedule.next_period_us()
-    device.sample()
-    device._spikes(period)
-    schedule.advance()
-
-
 def timed(n, rate_mhz):
     sink = NullLink()
     device, fake = build(rate_mhz, sink)
     for _ in range(200):  # warm up: windows filled, buffers touched
-        step(device)
+        device.step()
     gc.collect()
     before = gc.mem_alloc()
     start = time.ticks_us()
     for _ in range(n):
-        step(device)
+        device.step()
     elapsed = time.ticks_diff(time.ticks_us(), start)
     gc.collect()
     growth = gc.mem_alloc() - before
@@ -103,7 +92,7 @@ def timed(n, rate_mhz):
     probe = 1000
     allocated_before = gc.mem_alloc()
     for _ in range(probe):
-        step(device)
+        device.step()
     allocated = gc.mem_alloc() - allocated_before
     gc.enable()
     # The fake bus is Python code where the chip's machine.I2C is C: time it alone, the
@@ -139,7 +128,7 @@ def digest(n, rate_mhz):
     link = HashLink()
     device, _ = build(rate_mhz, link)
     for _ in range(n):
-        step(device)
+        device.step()
     return {
         "sha256": hexlify(link.sha.digest()).decode(),
         "bytes": link.bytes,
@@ -152,7 +141,7 @@ def steps(n, rate_mhz):
     """n steps and nothing else (for counting instructions: compare two n)."""
     device, fake = build(rate_mhz, NullLink())
     for _ in range(n):
-        step(device)
+        device.step()
     return {"i2c_reads": fake.n, "spikes": device.windows.spikes}
 
 

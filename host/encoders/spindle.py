@@ -38,9 +38,9 @@ class _Sink:
     def __init__(self):
         self.neuron, self.tick = [], []
 
-    def add(self, neuron, tick):
-        self.neuron.append(neuron)
-        self.tick.append(tick)
+    def add_spikes(self, neurons, ticks, n):
+        self.neuron.extend(neurons[:n])
+        self.tick.extend(ticks[:n])
 
 
 def encode_stretch(times_s, lengths, params=None, seed=0):
