@@ -268,21 +268,6 @@ class Device:
 
     # --- the sample slot --------------------------------------------------------------
 
-    @micropython.native
-    def sample(self):
-        lengths = self.lengths
-        present = self.present
-        answered = self.bank.sample(lengths, present, self.rate_hz)
-        self.encoder.update(lengths, present)
-        if answered == 0:
-            self.bus_failures += 1
-            if self.bus_failures % 50 == 1:
-                self._recover_bus()
-        elif self.bus_failures:
-            self.bus_failures = 0
-        if self.raw_on:
-            self._send_raw_sample()
-
     def use_bus(self, i2c):
         """Put the mux and every sensor on another bus (a test's, a benchmark's)."""
         self.i2c = i2c
@@ -308,19 +293,45 @@ class Device:
         carrying the spike trains through them at the last rates."""
         schedule = self.schedule
         while schedule.late_us(time.ticks_us()) >= schedule.period_us:
-            self._spikes()
-            schedule.advance()
+            self.step(False)
             self.status.missed_samples += 1
         self.step()
 
     @micropython.native
-    def step(self):
-        """A sample slot's work: read and encode the sensors (when streaming), draw the
-        slot's spikes, send the windows that closed, move to the next slot."""
+    def step(self, read=True):
+        """A sample slot's work, when streaming: read the sensors and update the spindle
+        rates (unless read is False: a slot skipped, its spikes at the last rates), draw the
+        slot's spikes, send the windows that close before the next slot. Then move on to
+        the next slot. One method, so that the slot costs few calls."""
+        s = self.schedule
         if self.streaming:
-            self.sample()
-            self._spikes()
-        self.schedule.advance()
+            if read:
+                lengths = self.lengths
+                present = self.present
+                answered = self.bank.sample(lengths, present, self.rate_hz)
+                self.encoder.update(lengths, present)
+                if answered == 0:
+                    self._bus_failed()
+                elif self.bus_failures:
+                    self.bus_failures = 0
+                if self.raw_on:
+                    self._send_raw_sample()
+            tick = s.tick
+            sub_us = s.sub_us
+            tick_us = s.tick_us
+            period = s.period_us
+            windows = self.windows
+            self.encoder.emit(tick, sub_us, tick_us, period, windows)
+            end = tick + (sub_us + period) // tick_us
+            if end >= windows.next_close:  # a window ends in this slot
+                windows.flush_before(end)
+        s.advance()
+
+    def _bus_failed(self):
+        """No sensor answered: every 50th time in a row, try to free the bus."""
+        self.bus_failures += 1
+        if self.bus_failures % 50 == 1:
+            self._recover_bus()
 
     @micropython.native
     def timed_slot(self):
@@ -336,21 +347,6 @@ class Device:
         self.step_recent_us = max(self.step_peak_us, self._step_last_us)
         self._step_last_us = self.step_peak_us
         self.step_peak_us = 0
-
-    @micropython.native
-    def _spikes(self):
-        """Draw the current slot's spikes and send the windows that end before the next."""
-        if not self.streaming:
-            return
-        s = self.schedule
-        tick = s.tick
-        sub_us = s.sub_us
-        tick_us = s.tick_us
-        period = s.period_us
-        encoder = self.encoder
-        encoder.period_us = period
-        encoder.emit(tick, sub_us, tick_us, self.windows)
-        self.windows.flush_before(tick + (sub_us + period) // tick_us)
 
     # --- the loop -----------------------------------------------------------------------
 

@@ -69,6 +69,12 @@ _ALPHA = const(9)  # velocity filter weight, Q12
 _PER_S_HI = const(10)  # samples per second, Q8: the integer part
 _PER_S_LO = const(11)  # and the fraction (low 8 bits)
 _N_COEFFICIENTS = const(12)
+# The rest of the state follows the coefficients in the same array, so that the hot path
+# reaches all of it through one pointer: the number of sensors, then per sensor its stretch
+# and velocity (Q8, + _SIGNED), whether it has a previous sample, then per afferent its rate
+# (Hz x 16) and the intensity its next spike still needs (1/4096 of a spike).
+_N_SENSORS = const(12)
+_PER_SENSOR = const(13)  # where the per-sensor sections start
 
 
 def _exp_table():
@@ -119,15 +125,21 @@ class SpindleEncoder:
     def __init__(self, n_sensors, params, period_us):
         self.n_sensors = n_sensors
         n = 2 * n_sensors
-        # Stretch and velocity (Q8) + _SIGNED, per sensor: see stretch_q8 and velocity_q8.
-        self._s = array("i", [_SIGNED] * n_sensors)
-        self._v = array("i", [_SIGNED] * n_sensors)
-        self.live = bytearray(n_sensors)  # 0: no previous sample (sensor new or faulted)
-        self.rate_q4 = array("i", [0] * n)  # Hz x 16, for the Poisson step
-        self.need = array("i", [draw_exp() for _ in range(n)])
+        state = array("i", [0] * (_PER_SENSOR + 3 * n_sensors + 2 * n))
+        state[_N_SENSORS] = n_sensors
+        for i in range(2 * n_sensors):  # stretch and velocity 0
+            state[_PER_SENSOR + i] = _SIGNED
+        self._state = state
+        view = memoryview(state)
+        self.k = view[:_N_COEFFICIENTS]
+        self._s = view[_PER_SENSOR : _PER_SENSOR + n_sensors]
+        self._v = view[_PER_SENSOR + n_sensors : _PER_SENSOR + n]
+        self.rate_q4 = view[_PER_SENSOR + 3 * n_sensors : _PER_SENSOR + 3 * n_sensors + n]
+        self.need = view[_PER_SENSOR + 3 * n_sensors + n :]
+        for j in range(n):
+            self.need[j] = draw_exp()
         self.spike_neurons = bytearray(_SPIKE_BATCH)  # emit's output, see emit
         self.spike_ticks = array("i", [0] * _SPIKE_BATCH)
-        self.k = array("i", [0] * _N_COEFFICIENTS)
         self.params = {}
         self.period_us = period_us
         self.set_params(params)
@@ -182,12 +194,13 @@ class SpindleEncoder:
         Bounds (|l| <= 2**13, excursion <= 50 mm, <= 500 samples/s): |s| <= 25600,
         |ds| <= 2**14, |x| = |ds| samples/s < 2**23.1, |x - v| < 2**24.1; the products below
         stay under 2**27."""
-        k = ptr32(self.k)
-        s_state = ptr32(self._s)
-        v_state = ptr32(self._v)
-        live = ptr8(self.live)
+        k = ptr32(self._state)
+        n = int(k[_N_SENSORS])
+        s_at = _PER_SENSOR  # the sections of the state, see _PER_SENSOR
+        v_at = s_at + n
+        live_at = v_at + n
+        rate_at = live_at + n
         here = ptr8(present)
-        rates = ptr32(self.rate_q4)
         exc = int(k[_EXC])
         per_s_hi = int(k[_PER_S_HI])
         per_s_lo = int(k[_PER_S_LO])
@@ -195,11 +208,11 @@ class SpindleEncoder:
         gain = int(k[_IA_VEL])
         top = int(k[_MAX])
         pow06 = ptr16(_POW06)
-        for i in range(int(self.n_sensors)):
+        for i in range(n):
             if not here[i]:
-                live[i] = 0
-                rates[2 * i] = 0
-                rates[2 * i + 1] = 0
+                k[live_at + i] = 0
+                k[rate_at + 2 * i] = 0
+                k[rate_at + 2 * i + 1] = 0
                 continue
             l_q12 = int(lengths[i])  # signed: through the array itself
             if l_q12 > _L_MAX:
@@ -207,22 +220,22 @@ class SpindleEncoder:
             elif l_q12 < 0 - _L_MAX:
                 l_q12 = 0 - _L_MAX
             s = (l_q12 * exc) >> 12
-            if live[i]:
-                ds = s - (int(s_state[i]) - _SIGNED)
+            if k[live_at + i]:
+                ds = s - (int(k[s_at + i]) - _SIGNED)
                 if ds > _DS_MAX:
                     ds = _DS_MAX
                 elif ds < 0 - _DS_MAX:
                     ds = 0 - _DS_MAX
-                v = int(v_state[i]) - _SIGNED
+                v = int(k[v_at + i]) - _SIGNED
                 # x = ds * per_s_q8 >> 8, split; then v += (x - v) * alpha >> 12, split
                 x = ds * per_s_hi + ((ds * per_s_lo) >> 8)
                 d = x - v
                 v += (d >> 12) * alpha + (((d & 4095) * alpha) >> 12)
             else:
                 v = 0
-                live[i] = 1
-            s_state[i] = s + _SIGNED
-            v_state[i] = v + _SIGNED
+                k[live_at + i] = 1
+            k[s_at + i] = s + _SIGNED
+            k[v_at + i] = v + _SIGNED
             # p = |v| ** 0.6 in Q10: q is |v| in 1/8 mm/s, scaled down by 32 (the result up
             # by 32 ** 0.6 = 8 exactly) until it fits the table
             q = (v if v >= 0 else 0 - v) >> 5
@@ -236,12 +249,12 @@ class SpindleEncoder:
             ia += int(k[_FUS_IA]) + (vel if v >= 0 else 0 - vel)
             ii = int(k[_II0]) - _SIGNED + (((int(k[_II_LEN]) - _SIGNED) * s) >> 8)
             ii += int(k[_FUS_II])
-            rates[2 * i] = (0 if ia < 0 else (top if ia > top else ia)) >> 4
-            rates[2 * i + 1] = (0 if ii < 0 else (top if ii > top else ii)) >> 4
+            k[rate_at + 2 * i] = (0 if ia < 0 else (top if ia > top else ia)) >> 4
+            k[rate_at + 2 * i + 1] = (0 if ii < 0 else (top if ii > top else ii)) >> 4
 
     @micropython.viper
-    def emit(self, tick: int, sub_us: int, tick_us: int, sink) -> int:
-        """Draw the spikes of the interval of period_us starting at session time
+    def emit(self, tick: int, sub_us: int, tick_us: int, period: int, sink) -> int:
+        """Draw the spikes of the interval of `period` microseconds starting at session time
         tick * tick_us + sub_us, with the current rates, and hand them to
         sink.add_spikes(neurons, ticks, n) (the first n entries of a bytearray and an
         array("i"), in time order per neuron; called once per _SPIKE_BATCH spikes and for
@@ -252,12 +265,13 @@ class SpindleEncoder:
         that fits a small int (always at 62 samples/s and faster) and _mul_div's long
         division otherwise: the same integers either way. The next Exp(1) need is
         draw_exp's, inline (a call per spike would cost more than the draw)."""
-        period = int(self.period_us)
         period_hi = period // _US_HZ16_PER_UNIT
         period_lo = period - period_hi * _US_HZ16_PER_UNIT
         lam_exact = _SMALL_INT // period
-        need = ptr32(self.need)
-        rates = ptr32(self.rate_q4)
+        state = ptr32(self._state)
+        n_sensors = int(state[_N_SENSORS])
+        rate_at = _PER_SENSOR + 3 * n_sensors
+        need_at = rate_at + 2 * n_sensors
         neurons_out = self.spike_neurons
         ticks_out = self.spike_ticks
         neurons = ptr8(neurons_out)
@@ -266,12 +280,12 @@ class SpindleEncoder:
         rand = getrandbits
         count = 0
         n = 0
-        for j in range(2 * int(self.n_sensors)):
-            rate = rates[j]
+        for j in range(2 * n_sensors):
+            rate = int(state[rate_at + j])
             lam = rate * period_hi + (rate * period_lo) // _US_HZ16_PER_UNIT
             if lam <= 0:
                 continue
-            left = need[j]
+            left = int(state[need_at + j])
             used = 0
             while left <= lam - used:
                 used += left
@@ -292,7 +306,7 @@ class SpindleEncoder:
                 left = a + (((int(table[i + 1]) - a) * (u & _EXP_MASK)) >> _EXP_BITS)
                 if left <= 0:
                     left = 1
-            need[j] = left - (lam - used)
+            state[need_at + j] = left - (lam - used)
         if n:
             sink.add_spikes(neurons_out, ticks_out, n)
         return count + n

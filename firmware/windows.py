@@ -28,6 +28,7 @@ class WindowRing:
         self.window_ticks = window_ticks
         self.depth = depth
         self._state = array("i", [0, window_ticks, depth, n_neurons, 0, 0])
+        self.next_close = window_ticks  # where the oldest open window (window 0) ends
         self._counts = array("H", [0] * (depth * n_neurons))
         self._positions = bytearray(depth * n_neurons * window_ticks)
         counts = memoryview(self._counts)
@@ -63,6 +64,7 @@ class WindowRing:
         for window in self.windows:
             window.clear()
         self._state[_FIRST] = tick // self.window_ticks
+        self.next_close = (self._state[_FIRST] + 1) * self.window_ticks
 
     @micropython.viper
     def add_spikes(self, neurons_buf, ticks_buf, n: int):
@@ -99,7 +101,8 @@ class WindowRing:
 
     @micropython.viper
     def flush_before(self, tick: int):
-        """Send every window that ends at or before tick."""
+        """Send every window that ends at or before tick; next_close becomes the tick at
+        which the oldest open window ends (a caller may skip the call until then)."""
         state = ptr32(self._state)
         w = int(state[_WINDOW])
         while (int(state[_FIRST]) + 1) * w <= tick:
@@ -110,6 +113,7 @@ class WindowRing:
             self.sender.send_spikes(first * w, window)
             window.clear()
             state[_FIRST] = first + 1
+        self.next_close = (int(state[_FIRST]) + 1) * w
 
     def _log(self, t0, window):
         record = self._record

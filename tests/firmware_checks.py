@@ -180,7 +180,7 @@ def spindle_poisson(seed, seconds):
     present = bytearray([1])
     for _ in range(n):
         encoder.update(lengths, present)
-        encoder.emit(tick, sub, tick_us, sink)
+        encoder.emit(tick, sub, tick_us, PERIOD_US, sink)
         sub += PERIOD_US
         tick += sub // tick_us
         sub %= tick_us
@@ -241,13 +241,13 @@ def alloc(samples):
     present = bytearray([1] * 5)
     for k in range(50):  # warm up: first samples set `live`
         encoder.update(trace[k & 255], present)
-        encoder.emit(k, 0, 1000, sink)
+        encoder.emit(k, 0, 1000, PERIOD_US, sink)
     gc.collect()
     gc.disable()
     before = gc.mem_alloc()
     for k in range(samples):
         encoder.update(trace[k & 255], present)
-        encoder.emit(k * 7, 0, 1000, sink)
+        encoder.emit(k * 7, 0, 1000, PERIOD_US, sink)
     allocated = gc.mem_alloc() - before
     gc.enable()
     return {"heap_bytes": allocated, "samples": samples}

@@ -42,6 +42,7 @@ HELP = "cost of the firmware's sample step in the MicroPython unix port, and for
 _SCRIPT = Path(__file__).with_name("micropython_firmware.py")
 PYSTONE_RELEASE = "https://pypi.org/pypi/micropython-pystone-lowmem/json"  # 3.4.2-4
 PYSTONE_LOOPS = 50_000  # the default 500 take 2 ms here: too short to time
+PYSTONE_REPEATS = 5
 ESP32_PYSTONES = (1014, 1602)  # ESP32 @ 240 MHz, pystone_lowmem (micropython issue #6565)
 ESP32_HZ = 240_000_000
 EMITTED_CYCLES_PER_INSTRUCTION = (1.0, 2.0)
@@ -81,16 +82,20 @@ def _pystone_runner(loops):
     return runner
 
 
-def _unix_pystones():
-    """pystone_lowmem's score in this machine's unix port, or None when it cannot be had."""
+def _unix_pystones(repeats=PYSTONE_REPEATS):
+    """pystone_lowmem's best score of `repeats` runs in this machine's unix port (the run
+    least disturbed by other load, as the firmware's timing is), or None when pystone
+    cannot be had."""
     runner = _pystone_runner(PYSTONE_LOOPS)
     if runner is None:
         return None
-    proc = micropython_port.run_script(runner, extra_path=[runner.parent])
-    for line in proc.stdout.splitlines():
-        if "pystones/second" in line:
-            return float(line.split("at")[-1].split()[0])
-    return None
+    scores = []
+    for _ in range(repeats):
+        proc = micropython_port.run_script(runner, extra_path=[runner.parent])
+        for line in proc.stdout.splitlines():
+            if "pystones/second" in line:
+                scores.append(float(line.split("at")[-1].split()[0]))
+    return max(scores) if scores else None
 
 
 def _pystone_instructions():
@@ -154,7 +159,9 @@ def _estimates(result, pystones, pystone_instructions, counted):
         "firmware_us_per_sample_unix_port": round(firmware_us, 1),
         "heap_growth_bytes": result["heap_growth_bytes"],
         "allocated_bytes_per_sample": result["allocated_bytes_per_sample"],
-        "spikes_per_sample": round(result["spikes"] / (result["samples"] + 1200), 2),
+        "spikes_per_sample": round(
+            result["spikes"] / (result["samples"] * result["repeats"] + 1200), 2
+        ),
         "i2c_wire_us_per_sample": bus_us,
         "sample_period_us": round(1e9 / result["rate_mhz"], 1),
     }

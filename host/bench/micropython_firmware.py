@@ -75,17 +75,62 @@ def build(rate_mhz, link):
     return device, fake
 
 
+def fake_bus_step(fake, sel, buf):
+    """The bus calls of one step of the five-sensor hand, written out (a mux select and an
+    angle and a stretch packet per sensor): what the fake bus adds to a step, to subtract.
+    Written out, not looped, so that no loop overhead of its own is subtracted with it;
+    called once per step as the step is."""
+    fake.writeto(0x70, sel)
+    fake.readfrom_into(0x12, buf)
+    fake.readfrom_into(0x12, buf)
+    fake.writeto(0x70, sel)
+    fake.readfrom_into(0x12, buf)
+    fake.readfrom_into(0x12, buf)
+    fake.writeto(0x70, sel)
+    fake.readfrom_into(0x12, buf)
+    fake.readfrom_into(0x12, buf)
+    fake.writeto(0x70, sel)
+    fake.readfrom_into(0x12, buf)
+    fake.readfrom_into(0x12, buf)
+    fake.writeto(0x70, sel)
+    fake.readfrom_into(0x12, buf)
+    fake.readfrom_into(0x12, buf)
+
+
+FAKE_BUS_READS = 10  # the readfrom_into calls of fake_bus_step
+REPEATS = 5  # timings are the fastest of this many runs: the least disturbed by other load
+
+
+def _time_steps(device, n):
+    start = time.ticks_us()
+    for _ in range(n):
+        device.step()
+    return time.ticks_diff(time.ticks_us(), start)
+
+
+def _time_fake_bus(fake, n):
+    buf = bytearray(3)
+    sel = bytearray(1)
+    start = time.ticks_us()
+    for _ in range(n):
+        fake_bus_step(fake, sel, buf)
+    return time.ticks_diff(time.ticks_us(), start)
+
+
 def timed(n, rate_mhz):
     sink = NullLink()
     device, fake = build(rate_mhz, sink)
+    if len(device.fingers) != 5:
+        raise ValueError("the benchmark's fake bus is that of the five-sensor hand")
     for _ in range(200):  # warm up: windows filled, buffers touched
         device.step()
     gc.collect()
     before = gc.mem_alloc()
-    start = time.ticks_us()
-    for _ in range(n):
-        device.step()
-    elapsed = time.ticks_diff(time.ticks_us(), start)
+    reads_before = fake.n
+    elapsed = min(_time_steps(device, n) for _ in range(REPEATS))
+    per_step = (fake.n - reads_before) / (REPEATS * n)
+    if per_step != FAKE_BUS_READS:  # the subtraction would not be the step's bus
+        raise ValueError("%.2f bus reads per step, fake_bus_step makes 10" % per_step)
     gc.collect()
     growth = gc.mem_alloc() - before
     gc.disable()
@@ -97,20 +142,12 @@ def timed(n, rate_mhz):
     gc.enable()
     # The fake bus is Python code where the chip's machine.I2C is C: time it alone, the
     # same calls per step as the drivers make, to take it out of the firmware's figure.
-    per_step = fake.n / (n + probe + 200)
-    buf = bytearray(3)
-    sel = bytearray(1)
-    start = time.ticks_us()
-    for _ in range(n):
-        for _ in range(5):
-            fake.writeto(0x70, sel)
-        for _ in range(int(per_step + 0.5)):
-            fake.readfrom_into(0x12, buf)
-    bus_us = time.ticks_diff(time.ticks_us(), start) / n
+    bus_us = min(_time_fake_bus(fake, n) for _ in range(REPEATS)) / n
     return {
         "us_per_sample": elapsed / n,
         "fake_bus_us_per_sample": bus_us,
         "samples": n,
+        "repeats": REPEATS,
         "rate_mhz": device.schedule.rate_mhz,
         "heap_growth_bytes": growth,
         "allocated_bytes_per_sample": allocated / probe,
@@ -147,15 +184,11 @@ def steps(n, rate_mhz):
 
 def bus(n, rate_mhz):
     """The fake bus's own calls of n steps, without the firmware (to subtract)."""
-    device, fake = build(rate_mhz, NullLink())
-    per_step = len(device.fingers)
+    _, fake = build(rate_mhz, NullLink())
     buf = bytearray(3)
     sel = bytearray(1)
     for _ in range(n):
-        for _ in range(per_step):
-            fake.writeto(0x70, sel)
-            fake.readfrom_into(0x12, buf)
-            fake.readfrom_into(0x12, buf)
+        fake_bus_step(fake, sel, buf)
     return {"i2c_reads": fake.n}
 
 

@@ -63,7 +63,7 @@ def encode_stretch(times_s, lengths, params=None, seed=0):
         for k, row in enumerate(q12):
             encoder.update(row, present)
             elapsed = int(round(times_s[k] * 1e6 - start_us))
-            encoder.emit(elapsed // _TICK_US, elapsed % _TICK_US, _TICK_US, sink)
+            encoder.emit(elapsed // _TICK_US, elapsed % _TICK_US, _TICK_US, period_us, sink)
     finally:
         random.setstate(state)
     neuron = np.array(sink.neuron, dtype=np.int32)
