@@ -24,6 +24,7 @@ from link import open_link
 from schedule import Schedule
 from sensors import FingerBank, build_fingers
 from shared_protocol import messages
+from shared_protocol.compat import ptr32
 from shared_protocol.constants import (
     ACK_BAD_ARGUMENT,
     ACK_OK,
@@ -293,14 +294,14 @@ class Device:
         carrying the spike trains through them at the last rates."""
         schedule = self.schedule
         while schedule.late_us(time.ticks_us()) >= schedule.period_us:
-            self.step(False)
+            self.step(0)
             self.status.missed_samples += 1
-        self.step()
+        self.step(1)
 
-    @micropython.native
-    def step(self, read=True):
+    @micropython.viper
+    def step(self, read: int):
         """A sample slot's work, when streaming: read the sensors and update the spindle
-        rates (unless read is False: a slot skipped, its spikes at the last rates), draw the
+        rates (unless read is 0: a slot skipped, its spikes at the last rates), draw the
         slot's spikes, send the windows that close before the next slot. Then move on to
         the next slot. One method, so that the slot costs few calls."""
         s = self.schedule
@@ -308,7 +309,7 @@ class Device:
             if read:
                 lengths = self.lengths
                 present = self.present
-                answered = self.bank.sample(lengths, present, self.rate_hz)
+                answered = int(self.bank.sample(lengths, present, self.rate_hz))
                 self.encoder.update(lengths, present)
                 if answered == 0:
                     self._bus_failed()
@@ -316,14 +317,11 @@ class Device:
                     self.bus_failures = 0
                 if self.raw_on:
                     self._send_raw_sample()
-            tick = s.tick
-            sub_us = s.sub_us
-            tick_us = s.tick_us
-            period = s.period_us
+            slot = s.slot
             windows = self.windows
-            self.encoder.emit(tick, sub_us, tick_us, period, windows)
-            end = tick + (sub_us + period) // tick_us
-            if end >= windows.next_close:  # a window ends in this slot
+            self.encoder.emit(slot, windows)
+            end = int(ptr32(slot)[4])  # the tick the slot ends in (Schedule.slot)
+            if end >= int(windows.next_close):  # a window ends in this slot
                 windows.flush_before(end)
         s.advance()
 

@@ -158,6 +158,11 @@ class Finger:
 
 
 _NO_CHANNEL = const(255)  # NO_CHANNEL, as viper sees it
+_FAST = const(0)  # FingerBank.table's columns
+_CHANNEL = const(1)
+_CONTROL = const(2)
+_ADDRESS = const(3)
+_COLUMNS = const(4)
 _SIGNED = const(0x20000000)  # offset of signed values behind viper's unsigned loads
 
 
@@ -178,17 +183,24 @@ class FingerBank:
         self.mux = mux
         self.n = n
         self.rx = bytearray(3)
-        self.raws = [f.driver.raw if f.kind == SENSOR_BENDLABS_1AXIS else None for f in fingers]
-        self.selects = [bytearray([mux.control(f.channel & 7)]) for f in fingers]
-        self.channels = bytearray(f.channel for f in fingers)
-        self.addresses = bytearray(f.driver.address if f.kind == SENSOR_BENDLABS_1AXIS else 0
-                                   for f in fingers)  # fmt: skip
+        self.select = bytearray(1)  # the mux's control byte, written before each read
+        # Per finger: 1 when read in the loop (a Bend Labs sensor that is up), its mux
+        # channel, the mux control byte that selects it, its I2C address.
+        self.table = bytearray(_COLUMNS * n)
+        # The Bend Labs drivers' angle and stretch live here (their raw is a view of it).
+        self.raw = array("h", [0] * (2 * n))
         # rest and span of each sensor's calibration (+ _SIGNED), for the normalised length
         self.calibration = array("i", [0] * (2 * n))
+        view = memoryview(self.raw)
         for i, f in enumerate(fingers):
+            at = _COLUMNS * i
+            self.table[at + _CHANNEL] = f.channel
+            self.table[at + _CONTROL] = mux.control(f.channel & 7)
+            if f.kind == SENSOR_BENDLABS_1AXIS:
+                self.table[at + _ADDRESS] = f.driver.address
+                f.driver.raw = view[2 * i : 2 * i + 2]
             self.calibration[2 * i] = f.rest + _SIGNED
             self.calibration[2 * i + 1] = f.span + _SIGNED
-        self.fast = bytearray(n)  # 1: a Bend Labs sensor that is up, read in the loop
         self.use_bus(mux.i2c)
 
     def use_bus(self, i2c):
@@ -199,21 +211,22 @@ class FingerBank:
                 f.driver.i2c = i2c
             else:
                 f.driver.adc.i2c = i2c
-            self.fast[i] = f.kind == SENSOR_BENDLABS_1AXIS and f.state == SENSOR_OK
+            up = f.kind == SENSOR_BENDLABS_1AXIS and f.state == SENSOR_OK
+            self.table[_COLUMNS * i + _FAST] = up
 
     @micropython.viper
     def sample(self, lengths_buf, present_buf, rate_hz: int) -> int:
         """Read every sensor: lengths[i] (an array("i"), Q12) and present[i] = 1 where
         sensor i answered, present[i] = 0 where not. Returns how many answered."""
         fingers = self.fingers
-        fast = ptr8(self.fast)
-        channels = ptr8(self.channels)
-        addresses = ptr8(self.addresses)
+        table = ptr8(self.table)
         calibration = ptr32(self.calibration)
         lengths = ptr32(lengths_buf)
         present = ptr8(present_buf)
-        selects = self.selects
-        raws = self.raws
+        raw_buf = self.raw
+        raw = ptr16(raw_buf)
+        select_buf = self.select
+        select = ptr8(select_buf)
         i2c = self.i2c
         mux_address = self.mux.address
         rx = self.rx
@@ -221,17 +234,18 @@ class FingerBank:
         answered = 0
         for i in range(int(self.n)):
             got = 0
-            if fast[i]:
-                raw = raws[i]
+            at = _COLUMNS * i
+            if table[at + _FAST]:
                 try:
-                    if channels[i] != _NO_CHANNEL:
-                        i2c.writeto(mux_address, selects[i])
-                    got = int(read(i2c, addresses[i], rx, raw))
+                    if table[at + _CHANNEL] != _NO_CHANNEL:
+                        select[0] = table[at + _CONTROL]
+                        i2c.writeto(mux_address, select_buf)
+                    got = int(read(i2c, table[at + _ADDRESS], rx, raw_buf, 2 * i))
                 except OSError:
-                    fast[i] = 0
+                    table[at + _FAST] = 0
                     fingers[i].fault(time.ticks_ms())
                 if got:
-                    stretch = int(ptr16(raw)[1])
+                    stretch = int(raw[2 * i + 1])
                     if stretch >= 32768:  # viper loads do not sign-extend
                         stretch -= 65536
                     rest = int(calibration[2 * i]) - _SIGNED
@@ -242,7 +256,7 @@ class FingerBank:
                 if f.sample(self.mux, rate_hz, time.ticks_ms()):
                     got = 1
                     lengths[i] = int(f.l_q12)
-                    fast[i] = 1 if f.kind == SENSOR_BENDLABS_1AXIS else 0
+                    table[at + _FAST] = 1 if f.kind == SENSOR_BENDLABS_1AXIS else 0
             present[i] = got
             answered += got
         return answered

@@ -253,18 +253,25 @@ class SpindleEncoder:
             k[rate_at + 2 * i + 1] = (0 if ii < 0 else (top if ii > top else ii)) >> 4
 
     @micropython.viper
-    def emit(self, tick: int, sub_us: int, tick_us: int, period: int, sink) -> int:
-        """Draw the spikes of the interval of `period` microseconds starting at session time
-        tick * tick_us + sub_us, with the current rates, and hand them to
+    def emit(self, slot_buf, sink) -> int:
+        """Draw the spikes of a sample interval, with the current rates, and hand them to
         sink.add_spikes(neurons, ticks, n) (the first n entries of a bytearray and an
         array("i"), in time order per neuron; called once per _SPIKE_BATCH spikes and for
-        the rest at the end). Returns the number of spikes.
+        the rest at the end). Returns the number of spikes. The interval is slot_buf, an
+        array("i") laid out as the firmware's Schedule.slot: [tick, sub_us, tick_us,
+        period_us, ...], the interval of period_us microseconds from session time
+        tick * tick_us + sub_us.
 
         lam, the interval's intensity, is rate x period split at _US_HZ16_PER_UNIT (exact,
         < 2**22). A spike's place in the interval, used x period // lam, is one product when
         that fits a small int (always at 62 samples/s and faster) and _mul_div's long
         division otherwise: the same integers either way. The next Exp(1) need is
         draw_exp's, inline (a call per spike would cost more than the draw)."""
+        slot = ptr32(slot_buf)
+        tick = int(slot[0])
+        sub_us = int(slot[1])
+        tick_us = int(slot[2])
+        period = int(slot[3])
         period_hi = period // _US_HZ16_PER_UNIT
         period_lo = period - period_hi * _US_HZ16_PER_UNIT
         lam_exact = _SMALL_INT // period

@@ -9,7 +9,7 @@ sending a frame allocates nothing.
 """
 
 from . import cobs
-from .compat import micropython
+from .compat import micropython, ptr8
 from .constants import CRC_SIZE, HEADER_SIZE, MAX_BODY, MAX_PAYLOAD, MAX_WIRE, PROTOCOL_VERSION
 from .crc16 import INITIAL, _crc16
 
@@ -24,25 +24,24 @@ def new_wire():
     return bytearray(MAX_WIRE)
 
 
-@micropython.native
-def finish_into(body, payload_len, frame_type, seq, wire, wire_start=0):
-    """Complete the frame whose payload is body[HEADER_SIZE:HEADER_SIZE + payload_len];
-    write its wire form into wire at wire_start and return the end offset."""
-    if payload_len > MAX_PAYLOAD:
+@micropython.viper
+def finish_into(body_buf, payload_len: int, frame_type: int, seq: int, wire_buf) -> int:
+    """Complete the frame whose payload is body[HEADER_SIZE:HEADER_SIZE + payload_len]
+    (body a new_body() buffer); write its wire form at the start of wire (a new_wire()
+    buffer: every frame fits) and return its length."""
+    if payload_len > int(MAX_PAYLOAD) or payload_len < 0:
         raise ValueError("payload larger than MAX_PAYLOAD")
-    body[0] = (PROTOCOL_VERSION << 4) | frame_type
+    n = int(HEADER_SIZE) + payload_len  # imported names are objects in viper code
+    body = ptr8(body_buf)
+    body[0] = (int(PROTOCOL_VERSION) << 4) | frame_type
     body[1] = seq & 0xFF
-    n = HEADER_SIZE + payload_len
-    m = n + CRC_SIZE
-    # cobs.encode_into's check (encoded_size_max and the delimiter) inline, and the work of
-    # crc16() and cobs.encode_into() called directly: the calls cost more than the checks
-    if m > len(body) or wire_start + m + m // 254 + 2 > len(wire):
-        raise ValueError("frame buffers too small")
-    crc = _crc16(body, 0, n, INITIAL)
+    # the work of crc16() and cobs.encode_into(), called directly: their checks (the
+    # buffers' sizes) hold for these buffers, and cost more than the work
+    crc = int(_crc16(body_buf, 0, n, INITIAL))
     body[n] = crc & 0xFF
-    body[n + 1] = crc >> 8
-    end = cobs._encode(body, m, wire, wire_start)
-    wire[end] = 0
+    body[n + 1] = (crc >> 8) & 0xFF
+    end = int(cobs._encode(body_buf, n + int(CRC_SIZE), wire_buf, 0))
+    ptr8(wire_buf)[end] = 0
     return end + 1
 
 

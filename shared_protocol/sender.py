@@ -94,35 +94,33 @@ class FrameSender:
             self.overflows += 1
         return n
 
-    @micropython.native
-    def send_spikes(self, t0, window):
+    @micropython.viper
+    def send_spikes(self, t0: int, window) -> int:
         """Send window (a SpikeWindow) as SPIKES frames for the window starting at tick t0:
         one frame, or several covering consecutive neuron ranges when one cannot hold the
         worst case. Returns the bytes written."""
-        if self._group_for_window != window.window:
-            self._group = spikes.max_neurons_per_frame(window.window)
-            self._group_for_window = window.window
+        ticks = int(window.window)
+        if int(self._group_for_window) != ticks:
+            self._group = spikes.max_neurons_per_frame(ticks)
+            self._group_for_window = ticks
+        group = int(self._group)
+        n = int(window.n_neurons)
+        counts = window.counts
+        positions = window.positions
+        body = self.body
+        header = int(HEADER_SIZE)  # imported names are objects in viper code
         sent = 0
         first = 0
-        n = window.n_neurons
         while True:
             count = n - first
-            if count > self._group:
-                count = self._group
+            if count > group:
+                count = group
             # spikes.encode_into's work, called directly (it only fills in defaults)
+            whole = 1 if count == n else 0
             end = spikes._encode(
-                self.body,
-                HEADER_SIZE,
-                t0,
-                window.counts,
-                window.positions,
-                window.window,
-                window.window,
-                first,
-                count,
-                1 if count == n else 0,
+                body, header, t0, counts, positions, ticks, ticks, first, count, whole
             )
-            sent += self._send(SPIKES, end)
+            sent += int(self._send(SPIKES, end))
             first += count
             if first >= n:
                 return sent

@@ -69,12 +69,12 @@ def extremes(rate_mhz, samples, corner):
             value = high  # spikes to carry
         assert device._obey(0, CMD_ENCODER_PARAM, (i, value)) == ACK_OK
     for _ in range(200):
-        device.step()
+        device.step(1)
     gc.collect()
     gc.disable()
     before = gc.mem_alloc()
     for _ in range(samples):
-        device.step()
+        device.step(1)
     allocated = gc.mem_alloc() - before
     gc.enable()
     return {"heap_bytes": allocated, "samples": samples, "spikes": device.windows.spikes}

@@ -178,9 +178,12 @@ def spindle_poisson(seed, seconds):
     tick = 0
     lengths = array("i", [2048])
     present = bytearray([1])
+    slot = array("i", [0, 0, tick_us, PERIOD_US])
     for _ in range(n):
         encoder.update(lengths, present)
-        encoder.emit(tick, sub, tick_us, PERIOD_US, sink)
+        slot[0] = tick
+        slot[1] = sub
+        encoder.emit(slot, sink)
         sub += PERIOD_US
         tick += sub // tick_us
         sub %= tick_us
@@ -239,15 +242,18 @@ def alloc(samples):
     sink = NullSink()
     trace = [array("i", [int(2048 + 1800 * math.sin(k / 40))] * 5) for k in range(256)]
     present = bytearray([1] * 5)
+    slot = array("i", [0, 0, 1000, PERIOD_US])
     for k in range(50):  # warm up: first samples set `live`
         encoder.update(trace[k & 255], present)
-        encoder.emit(k, 0, 1000, PERIOD_US, sink)
+        slot[0] = k
+        encoder.emit(slot, sink)
     gc.collect()
     gc.disable()
     before = gc.mem_alloc()
     for k in range(samples):
         encoder.update(trace[k & 255], present)
-        encoder.emit(k * 7, 0, 1000, PERIOD_US, sink)
+        slot[0] = k * 7
+        encoder.emit(slot, sink)
     allocated = gc.mem_alloc() - before
     gc.enable()
     return {"heap_bytes": allocated, "samples": samples}

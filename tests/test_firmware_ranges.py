@@ -133,7 +133,7 @@ def test_spindle_arithmetic_stays_small(micropython_stub, period_us, corner):
                    for _ in range(n)]  # fmt: skip
         present = bytearray(rng.random() > 0.05 for _ in range(n))
         encoder.update(lengths, present)
-        encoder.emit(tick, k % 1000, 1000, period_us, sink)
+        encoder.emit(array("i", [tick, k % 1000, 1000, period_us]), sink)
         tick += period_us // 1000
     assert widest.value < SMALL_INT, widest.value
     if corner in ("high", "slow"):

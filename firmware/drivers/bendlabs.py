@@ -45,7 +45,9 @@ class BendLabsOneAxis:
         self.address = address
         self._cmd = bytearray(3)
         self._rx = bytearray(3)
-        self.raw = array("h", [0, 0])  # angle (degrees * 64) and stretch (mm * 64), last read
+        # angle (degrees * 64) and stretch (mm * 64) of the last read (an array("h"), or a
+        # view of one: a sensors.FingerBank keeps every sensor's in one array)
+        self.raw = array("h", [0, 0])
 
     @property
     def angle_raw(self):
@@ -125,16 +127,16 @@ class BendLabsOneAxis:
     def read(self):
         """Take one sample: an angle packet and a stretch packet. Returns True when both
         arrived; OSError from the bus when the sensor does not answer."""
-        return bool(read_sample(self.i2c, self.address, self._rx, self.raw))
+        return bool(read_sample(self.i2c, self.address, self._rx, self.raw, 0))
 
 
 @micropython.viper
-def read_sample(i2c, address: int, rx_buf, raw_buf) -> int:
+def read_sample(i2c, address: int, rx_buf, raw_buf, at: int) -> int:
     """A polled sample of the sensor at address: read packets into rx_buf (3 bytes) until
-    an angle and a stretch packet arrived (three reads at most), their values in raw_buf
-    (an array("h"): angle, stretch). Returns 1 when both came, else 0; the bus's OSError
-    when the sensor does not answer. A function of its arguments, so that the sample
-    loop (sensors.FingerBank) reads every sensor without a method call per sensor."""
+    an angle and a stretch packet arrived (three reads at most), their values in
+    raw_buf[at] and raw_buf[at + 1] (an array("h")). Returns 1 when both came, else 0; the
+    bus's OSError when the sensor does not answer. A function of its arguments, so that
+    the sample loop (sensors.FingerBank) reads every sensor without a method call each."""
     rx = ptr8(rx_buf)
     raw = ptr16(raw_buf)
     got = 0
@@ -145,10 +147,10 @@ def read_sample(i2c, address: int, rx_buf, raw_buf) -> int:
         if value >= 32768:
             value -= 65536
         if kind == PACKET_SAMPLE:
-            raw[0] = value
+            raw[at] = value
             got |= 1
         elif kind == PACKET_STRETCH:
-            raw[1] = value
+            raw[at + 1] = value
             got |= 2
         if got == 3:
             return 1

@@ -104,7 +104,7 @@ REPEATS = 5  # timings are the fastest of this many runs: the least disturbed by
 def _time_steps(device, n):
     start = time.ticks_us()
     for _ in range(n):
-        device.step()
+        device.step(1)
     return time.ticks_diff(time.ticks_us(), start)
 
 
@@ -123,7 +123,7 @@ def timed(n, rate_mhz):
     if len(device.fingers) != 5:
         raise ValueError("the benchmark's fake bus is that of the five-sensor hand")
     for _ in range(200):  # warm up: windows filled, buffers touched
-        device.step()
+        device.step(1)
     gc.collect()
     before = gc.mem_alloc()
     reads_before = fake.n
@@ -137,7 +137,7 @@ def timed(n, rate_mhz):
     probe = 1000
     allocated_before = gc.mem_alloc()
     for _ in range(probe):
-        device.step()
+        device.step(1)
     allocated = gc.mem_alloc() - allocated_before
     gc.enable()
     # The fake bus is Python code where the chip's machine.I2C is C: time it alone, the
@@ -165,7 +165,7 @@ def digest(n, rate_mhz):
     link = HashLink()
     device, _ = build(rate_mhz, link)
     for _ in range(n):
-        device.step()
+        device.step(1)
     return {
         "sha256": hexlify(link.sha.digest()).decode(),
         "bytes": link.bytes,
@@ -178,7 +178,7 @@ def steps(n, rate_mhz):
     """n steps and nothing else (for counting instructions: compare two n)."""
     device, fake = build(rate_mhz, NullLink())
     for _ in range(n):
-        device.step()
+        device.step(1)
     return {"i2c_reads": fake.n, "spikes": device.windows.spikes}
 
 

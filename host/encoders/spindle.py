@@ -9,6 +9,7 @@ its time-rescaling Poisson draw) under CPython, with the firmware's default para
 
 import importlib.util
 import random
+from array import array
 
 import numpy as np
 
@@ -60,10 +61,12 @@ def encode_stretch(times_s, lengths, params=None, seed=0):
         q12 = np.round(lengths * 4096).astype(int).tolist()
         present = bytearray([1] * lengths.shape[1])
         start_us = times_s[0] * 1e6
+        slot = array("i", [0, 0, _TICK_US, period_us])  # as the firmware's Schedule.slot
         for k, row in enumerate(q12):
             encoder.update(row, present)
             elapsed = int(round(times_s[k] * 1e6 - start_us))
-            encoder.emit(elapsed // _TICK_US, elapsed % _TICK_US, _TICK_US, period_us, sink)
+            slot[0], slot[1] = divmod(elapsed, _TICK_US)
+            encoder.emit(slot, sink)
     finally:
         random.setstate(state)
     neuron = np.array(sink.neuron, dtype=np.int32)
