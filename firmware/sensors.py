@@ -12,7 +12,7 @@ import micropython
 from micropython import const
 
 from drivers.ads1115 import ADS1115
-from drivers.bendlabs import COUNTS_PER_UNIT, BendLabsOneAxis, read_sample
+from drivers.bendlabs import COUNTS_PER_UNIT, PACKET_SAMPLE, PACKET_STRETCH, BendLabsOneAxis
 from shared_protocol.compat import ptr8, ptr16, ptr32
 from shared_protocol.constants import (
     NO_CHANNEL,
@@ -169,12 +169,12 @@ _SIGNED = const(0x20000000)  # offset of signed values behind viper's unsigned l
 class FingerBank:
     """Every finger's sensor read in one pass: the sample slot's hot path.
 
-    A Bend Labs sensor that is up is read here, in viper, with its driver's read_sample:
-    the mux select, the packets, the normalised length, and no method call per sensor
-    (on the ESP32 each call and attribute lookup costs about as much as an I2C transfer's
-    setup). Any other sensor, and a faulted one (its retries and back-off), goes through
-    its Finger's sample(). The mux and the sensors share the bus the Fingers were built on
-    (use_bus changes it for all).
+    A Bend Labs sensor that is up is read here, in viper, as its driver's read_sample
+    reads it: the mux select, the packets, the normalised length, and no call per sensor
+    (each call or attribute lookup costs the interpreter as much as a few dozen
+    arithmetic operations). Any other sensor, and a faulted one (its retries and
+    back-off), goes through its Finger's sample(). The mux and the sensors share the bus
+    the Fingers were built on (use_bus changes it for all).
     """
 
     def __init__(self, fingers, mux):
@@ -230,7 +230,9 @@ class FingerBank:
         i2c = self.i2c
         mux_address = self.mux.address
         rx = self.rx
-        read = read_sample
+        rx_bytes = ptr8(rx)
+        angle_packet = int(PACKET_SAMPLE)  # imported names are objects in viper code
+        stretch_packet = int(PACKET_STRETCH)
         answered = 0
         for i in range(int(self.n)):
             got = 0
@@ -240,7 +242,24 @@ class FingerBank:
                     if table[at + _CHANNEL] != _NO_CHANNEL:
                         select[0] = table[at + _CONTROL]
                         i2c.writeto(mux_address, select_buf)
-                    got = int(read(i2c, table[at + _ADDRESS], rx, raw_buf, 2 * i))
+                    # bendlabs.read_sample, inline: a call per sensor would cost a tenth
+                    # of the whole step. Packets until an angle and a stretch came.
+                    address = table[at + _ADDRESS]
+                    for _ in range(3):
+                        i2c.readfrom_into(address, rx)
+                        kind = int(rx_bytes[0])
+                        value = int(rx_bytes[1]) | (int(rx_bytes[2]) << 8)  # int16, LE
+                        if value >= 32768:
+                            value -= 65536
+                        if kind == angle_packet:
+                            raw[2 * i] = value
+                            got |= 1
+                        elif kind == stretch_packet:
+                            raw[2 * i + 1] = value
+                            got |= 2
+                        if got == 3:
+                            break
+                    got = 1 if got == 3 else 0
                 except OSError:
                     table[at + _FAST] = 0
                     fingers[i].fault(time.ticks_ms())

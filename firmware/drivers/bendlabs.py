@@ -135,8 +135,8 @@ def read_sample(i2c, address: int, rx_buf, raw_buf, at: int) -> int:
     """A polled sample of the sensor at address: read packets into rx_buf (3 bytes) until
     an angle and a stretch packet arrived (three reads at most), their values in
     raw_buf[at] and raw_buf[at + 1] (an array("h")). Returns 1 when both came, else 0; the
-    bus's OSError when the sensor does not answer. A function of its arguments, so that
-    the sample loop (sensors.FingerBank) reads every sensor without a method call each."""
+    bus's OSError when the sensor does not answer. sensors.FingerBank.sample reads the
+    hand's sensors the same way, inline (a call per sensor costs a tenth of its step)."""
     rx = ptr8(rx_buf)
     raw = ptr16(raw_buf)
     got = 0
