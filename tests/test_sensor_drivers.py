@@ -379,6 +379,20 @@ def test_skin_stream_any_split_gives_the_same_packets(stream, cuts):
     assert split.counters() == whole.counters()
 
 
+def test_skin_packet_cut_just_before_the_next_magic_counts_the_same_split_or_not():
+    # A packet cut one byte short, the next one's magic starting in its last place: the
+    # parser must see the byte after it before it calls the damage a truncation or a CRC
+    # error, whether or not the stream is split right there (found by the test above).
+    good = [sk.encode_packet(_skin_packet(cell=5, seq=k)) for k in range(3)]
+    stream = good[0] + good[1][:-1] + good[2]
+    whole, split = sk.SkinStreamParser(SKIN_CELL_IDS), sk.SkinStreamParser(SKIN_CELL_IDS)
+    expected = whole.feed(stream)
+    cut = 2 * sk.PACKET_SIZE  # just after the next packet's first magic byte
+    assert _feed_all(split, stream, [cut]) == expected
+    assert split.counters() == whole.counters()
+    assert whole.counters()["truncated"] == 1
+
+
 @FUZZ
 @given(
     st.one_of(_skin_stream(), st.binary(max_size=400)),

@@ -172,8 +172,12 @@ class SkinStreamParser(SyncScanner, _SkinParser):
         if len(buf) - pos < PACKET_SIZE:
             return None  # the packet is still arriving
         if packet_problem(buf, pos) is not None:
-            # Cut short by the next packet? Then its magic lies inside.
-            cut = buf.find(MAGIC, pos + 1, pos + PACKET_SIZE + 1) >= 0
+            # Cut short by the next packet? Then its magic lies inside, or starts in the
+            # last byte: wait for the byte after it, so that any split counts alike.
+            end = pos + PACKET_SIZE
+            if len(buf) == end and buf[end - 1] == MAGIC[0]:
+                return None
+            cut = buf.find(MAGIC, pos + 1, end + 1) >= 0
             return 0, "truncated" if cut else "crc_errors"
         packet = unpack_packet(buf, pos)
         return PACKET_SIZE, packet if self._accept(packet) else None
