@@ -58,14 +58,27 @@ STEP_SHARE_PERCENT = 75  # and a measured sample step at most 3/4 of it
 
 
 def load_calibration(config, path="calibration.json"):
+    """{sensor name: (rest, full)} of the config, with calibration.json's entries over it.
+    An entry that is not two raw readings (ints in -32768..32767, rest != full) is left
+    out: the sample loop's fixed-point length assumes readings of that range."""
     calibration = dict(config.CALIBRATION)
     try:
         with open(path) as f:
-            for name, (rest, full) in json.load(f).items():
-                calibration[name] = (rest, full)
-    except (OSError, ValueError):
+            for name, entry in json.load(f).items():
+                if _is_calibration(entry):
+                    calibration[name] = (entry[0], entry[1])
+    except (OSError, ValueError, AttributeError):
         pass  # no file, or a broken one: the config's values stand
     return calibration
+
+
+def _is_calibration(entry):
+    if not isinstance(entry, list) or len(entry) != 2:
+        return False
+    for value in entry:
+        if not isinstance(value, int) or not -32768 <= value <= 32767:
+            return False
+    return entry[0] != entry[1]
 
 
 class Device:

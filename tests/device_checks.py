@@ -120,7 +120,28 @@ def measured_limit(extra_us):
     }
 
 
+def calibration():
+    """load_calibration on a calibration.json of good and bad entries (in the run's folder)."""
+    import app
+    import config
+
+    entries = {
+        "thumb": [100, 1500],  # good
+        "index": [0, 70000],  # beyond a raw reading
+        "middle": [5, 5],  # no span
+        "ring": "0,1280",  # not a pair
+        "little": [1.5, 900],  # not ints
+    }
+    with open("calibration.json", "w") as f:
+        json.dump(entries, f)
+    loaded = app.load_calibration(config)
+    with open("calibration.json", "w") as f:
+        f.write("{broken")
+    return {"loaded": loaded, "config": config.CALIBRATION, "broken": app.load_calibration(config)}
+
+
 CHECKS = {
+    "calibration": calibration,
     "measured_limit": lambda extra_us: measured_limit(int(extra_us)),
     "commands": commands,
     "extremes": lambda rate, samples, corner: extremes(int(rate), int(samples), corner),

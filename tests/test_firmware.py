@@ -173,6 +173,14 @@ def _on_board(name, *args):
     return run_on_board(TESTS / "device_checks.py", name, *args)
 
 
+def test_calibration_file_entries_outside_raw_readings_are_left_out():
+    out = _on_board("calibration")
+    assert out["loaded"]["thumb"] == [100, 1500]
+    for name in ("index", "middle", "ring", "little"):  # the config's values stand
+        assert out["loaded"][name] == out["config"][name]
+    assert out["broken"] == out["config"]
+
+
 def test_rates_and_parameters_outside_what_the_firmware_holds_are_refused():
     out = _on_board("commands")
     # Five Bend Labs sensors: 5 x (mux select + two 3-byte reads) = 480 clocks at 400 kHz,
