@@ -306,7 +306,8 @@ class Device:
         """The work of one due slot; skips (and counts) slots the loop was too late for,
         carrying the spike trains through them at the last rates."""
         schedule = self.schedule
-        while schedule.late_us(time.ticks_us()) >= schedule.period_us:
+        slot = schedule.slot
+        while schedule.late_us(time.ticks_us()) >= slot[3]:  # late by a whole period
             self.step(0)
             self.status.missed_samples += 1
         self.step(1)
