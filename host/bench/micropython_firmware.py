@@ -124,15 +124,18 @@ def timed(n, rate_mhz):
         raise ValueError("the benchmark's fake bus is that of the five-sensor hand")
     for _ in range(200):  # warm up: windows filled, buffers touched
         device.step(1)
+    times = [0] * REPEATS
+    reads_before = fake.n
     gc.collect()
     before = gc.mem_alloc()
-    reads_before = fake.n
-    elapsed = min(_time_steps(device, n) for _ in range(REPEATS))
+    for r in range(REPEATS):
+        times[r] = _time_steps(device, n)
+    gc.collect()
+    growth = gc.mem_alloc() - before  # over all REPEATS * n steps
+    elapsed = min(times)
     per_step = (fake.n - reads_before) / (REPEATS * n)
     if per_step != FAKE_BUS_READS:  # the subtraction would not be the step's bus
         raise ValueError("%.2f bus reads per step, fake_bus_step makes 10" % per_step)
-    gc.collect()
-    growth = gc.mem_alloc() - before
     gc.disable()
     probe = 1000
     allocated_before = gc.mem_alloc()
