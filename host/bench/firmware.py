@@ -3,13 +3,14 @@ two estimates of what it costs an ESP32 at 240 MHz, at 150 Hz and at the fastest
 firmware accepts.
 
 The unmodified firmware's step (I2C through the real drivers against an instant fake bus,
-spindle encoder, spike windows, framing) is timed over 10,000 samples and the heap weighed.
+spindle encoder, spike windows, framing) is timed over 10,000 samples, the fastest of 5 runs
+(the one least disturbed by other load), and the heap weighed over all 5.
 The fake bus is Python where the board's machine.I2C is C; its own cost is measured alone
 and taken out. Both estimates add the I2C time on the wire, which the fake bus does not
 spend: the drivers' bus clocks at the configured clock (the firmware's Device.bus_us).
 
 - pystone (timed): the firmware's unix-port time x (this machine's pystone_lowmem score in
-  the unix port / an ESP32's at 240 MHz: 1014 to 1602 pystones/s with MicroPython 1.12-1.13,
+  the unix port, the best of 5 runs / an ESP32's at 240 MHz: 1014 to 1602 pystones/s with MicroPython 1.12-1.13,
   micropython/micropython issue #6565). It moves with this machine's load.
 - instructions (counted, valgrind): the instructions the step executes in the unix port,
   split by where they run. The interpreter's own code (VM and runtime) is converted at the
