@@ -24,7 +24,7 @@ from hil_sim.devices.bendlabs import BendLabsOneAxis as BendChip
 from hil_sim.devices.bus import I2CBus
 from hil_sim.devices.tca9548a import TCA9548A as MuxChip
 from schedule import Schedule
-from sensors import CordInput, Finger
+from sensors import CordInput, Finger, FingerBank, build_fingers
 from shared_protocol.constants import SENSOR_BENDLABS_1AXIS, SENSOR_FAULTED, SENSOR_OK
 from spindle import SpindleEncoder, draw_exp
 
@@ -100,6 +100,54 @@ def drivers():
             own.stretch_raw * adc.volts_per_count() if own.read() else None
         )
     return out
+
+
+class _MixedHand:
+    """A config of three Bend Labs sensors on mux channels 0-2 and two cords on one ADS1115
+    behind channel 7."""
+
+    SENSORS = (
+        ("a", "bendlabs", 0, 0x12, 0),
+        ("b", "bendlabs", 1, 0x12, 0),
+        ("c", "bendlabs", 2, 0x12, 0),
+        ("d", "ads1115", 7, 0x48, 0),
+        ("e", "ads1115", 7, 0x48, 1),
+    )
+    ADS1115_FULL_SCALE_V = 4.096
+    ADS1115_RATE_SPS = 860
+    FAULT_RETRY_MS = (100, 800)
+    CALIBRATION = {"a": (0, 640), "b": (64, 704), "c": (0, 1280), "d": (0, 16000), "e": (-8, 32000)}
+
+
+def bank():
+    """The sample loop (sensors.FingerBank) on a mixed hand: its lengths against each
+    Finger's own formula, a NACKing Bend Labs sensor isolated and back after its back-off."""
+    bus, chips = _hand([(lambda t, k=k: (1.0, 5.0 + k)) for k in range(3)], (1.0, 2.0, 0, 0))
+    fingers = build_fingers(_MixedHand, bus, _MixedHand.CALIBRATION)
+    mux = MuxDriver(bus)
+    for f in fingers:
+        f.begin(mux, 150, time.ticks_ms())
+    bank = FingerBank(fingers, mux)
+    lengths = array("i", [0] * 5)
+    present = bytearray(5)
+    runs = []
+
+    def run():
+        answered = bank.sample(lengths, present, 150)
+        raws = [f.driver.stretch_raw for f in fingers]
+        runs.append({"answered": answered, "present": list(present), "lengths": list(lengths),
+                     "raws": raws, "states": [f.state for f in fingers]})  # fmt: skip
+
+    for _ in range(3):
+        run()
+    chips[1].nack = True
+    run()
+    run()
+    chips[1].nack = False
+    time.sleep_ms(120)  # past the first back-off (100 ms)
+    run()
+    run()
+    return {"runs": runs, "calibration": [_MixedHand.CALIBRATION[f.name] for f in fingers]}
 
 
 def faults():
@@ -271,6 +319,7 @@ def trace(path, n_fingers, rate_hz, *times):
 
 
 CHECKS = {
+    "bank": bank,
     "trace": trace,
     "drivers": drivers,
     "faults": faults,

@@ -10,6 +10,7 @@ from conftest import ROOT, TESTS
 
 from neurohand.bench.firmware import device_script, run_on_board
 from neurohand.encoders.spindle import DEFAULT_PARAMS
+from shared_protocol.constants import SENSOR_FAULTED, SENSOR_OK
 
 FIRMWARE = ROOT / "firmware"
 
@@ -59,6 +60,28 @@ def test_cords_on_one_adc_read_their_own_inputs(firmware_check):
     for row in out["shared_cord_volts"]:
         assert row == pytest.approx([0.5, 1.25, 2.0, 3.5], abs=2e-4)
     assert out["own_cord_volts"] == pytest.approx([2.0] * 3, abs=2e-4)
+
+
+def test_the_sample_loop_reads_a_mixed_hand_and_isolates_a_nacking_sensor(firmware_check):
+    out = firmware_check("bank")
+    runs = out["runs"]
+
+    def expected(run):  # Finger.sample's normalised length, Q12
+        return [((raw - rest) << 12) // (full - rest)
+                for raw, (rest, full) in zip(run["raws"], out["calibration"])]  # fmt: skip
+
+    for run in runs[1:3]:  # every sensor answering (the cords' first conversion is done)
+        assert run["answered"] == 5 and run["present"] == [1] * 5
+        assert run["lengths"] == expected(run)
+        assert run["raws"][:3] == [64 * (5 + k) for k in range(3)]
+    nacking = runs[3:5]
+    for run in nacking:
+        assert run["present"] == [1, 0, 1, 1, 1] and run["states"][1] == SENSOR_FAULTED
+        ok = [i for i in range(5) if i != 1]
+        assert [run["lengths"][i] for i in ok] == [expected(run)[i] for i in ok]
+    back = runs[5:]
+    assert back[0]["present"] == [1] * 5 and back[0]["states"] == [SENSOR_OK] * 5
+    assert back[1]["lengths"] == expected(back[1])
 
 
 def test_a_nacking_sensor_is_isolated_backed_off_and_recovered(firmware_check):

@@ -11,6 +11,7 @@ other half in the real interpreter: no heap growth at the same extremes.
 import ast
 import random
 import sys
+import time
 import types
 from array import array
 
@@ -138,6 +139,34 @@ def test_spindle_arithmetic_stays_small(micropython_stub, period_us, corner):
     assert widest.value < SMALL_INT, widest.value
     if corner in ("high", "slow"):
         assert sink.spikes > 0
+
+
+@pytest.mark.parametrize("rate_mhz", [1_000, 149_999, 150_000, 416_666])
+def test_schedule_and_window_ring_arithmetic_stays_small(micropython_stub, monkeypatch, rate_mhz):
+    # MicroPython's tick functions, on a 2**30 wrap as on the ESP32
+    monkeypatch.setattr(time, "ticks_us", lambda: 0, raising=False)
+    monkeypatch.setattr(time, "ticks_add", lambda t, d: (t + d) & (2**30 - 1), raising=False)
+    widest = _Widest()
+    firmware = ROOT / "firmware"
+    schedule = _load_checked(firmware / "schedule.py", None, ("advance",), widest)
+    windows = _load_checked(firmware / "windows.py", None, ("add_spikes", "flush_before"), widest)
+    s = schedule.Schedule(rate_mhz, 1000)
+
+    class Sender:
+        def send_spikes(self, t0, window):
+            pass
+
+    depth = 1_000_000_000 // rate_mhz // 20_000 + 2  # as the firmware sizes it
+    ring = windows.WindowRing(10, 20, depth, Sender())
+    neurons = bytearray(range(10))
+    for _ in range(3000 if rate_mhz > 1000 else 30):
+        slot = s.slot
+        ticks = array("i", [slot[0] + (slot[1] + slot[3] * k // 10) // 1000 for k in range(10)])
+        ring.add_spikes(neurons, ticks, 10)
+        ring.flush_before(slot[4])
+        s.advance()
+    assert widest.value < SMALL_INT, widest.value
+    assert ring.spikes > 0
 
 
 def test_protocol_hot_path_arithmetic_stays_small():

@@ -10,8 +10,9 @@ and taken out. Both estimates add the I2C time on the wire, which the fake bus d
 spend: the drivers' bus clocks at the configured clock (the firmware's Device.bus_us).
 
 - pystone (timed): the firmware's unix-port time x (this machine's pystone_lowmem score in
-  the unix port, the best of 5 runs / an ESP32's at 240 MHz: 1014 to 1602 pystones/s with MicroPython 1.12-1.13,
-  micropython/micropython issue #6565). It moves with this machine's load.
+  the unix port, the best of 5 runs / an ESP32's at 240 MHz: 1014 to 1602 pystones/s with
+  MicroPython 1.12-1.13, micropython/micropython issue #6565). It moves with this machine's
+  load; the fastest of 5 runs, for both, damps that.
 - instructions (counted, valgrind): the instructions the step executes in the unix port,
   split by where they run. The interpreter's own code (VM and runtime) is converted at the
   ESP32's cycles per pystone over the unix port's instructions per pystone (the same
