@@ -194,25 +194,25 @@ class SpindleEncoder:
         Bounds (|l| <= 2**13, excursion <= 50 mm, <= 500 samples/s): |s| <= 25600,
         |ds| <= 2**14, |x| = |ds| samples/s < 2**23.1, |x - v| < 2**24.1; the products below
         stay under 2**27."""
-        k = ptr32(self._state)
-        n = int(k[_N_SENSORS])
-        s_at = _PER_SENSOR  # the sections of the state, see _PER_SENSOR
+        state = ptr32(self._state)  # coefficients and per-sensor state, see _PER_SENSOR
+        n = int(state[_N_SENSORS])
+        s_at = _PER_SENSOR
         v_at = s_at + n
         live_at = v_at + n
         rate_at = live_at + n
         here = ptr8(present)
-        exc = int(k[_EXC])
-        per_s_hi = int(k[_PER_S_HI])
-        per_s_lo = int(k[_PER_S_LO])
-        alpha = int(k[_ALPHA])
-        gain = int(k[_IA_VEL])
-        top = int(k[_MAX])
+        exc = int(state[_EXC])
+        per_s_hi = int(state[_PER_S_HI])
+        per_s_lo = int(state[_PER_S_LO])
+        alpha = int(state[_ALPHA])
+        gain = int(state[_IA_VEL])
+        top = int(state[_MAX])
         pow06 = ptr16(_POW06)
         for i in range(n):
             if not here[i]:
-                k[live_at + i] = 0
-                k[rate_at + 2 * i] = 0
-                k[rate_at + 2 * i + 1] = 0
+                state[live_at + i] = 0
+                state[rate_at + 2 * i] = 0
+                state[rate_at + 2 * i + 1] = 0
                 continue
             l_q12 = int(lengths[i])  # signed: through the array itself
             if l_q12 > _L_MAX:
@@ -220,22 +220,22 @@ class SpindleEncoder:
             elif l_q12 < 0 - _L_MAX:
                 l_q12 = 0 - _L_MAX
             s = (l_q12 * exc) >> 12
-            if k[live_at + i]:
-                ds = s - (int(k[s_at + i]) - _SIGNED)
+            if state[live_at + i]:
+                ds = s - (int(state[s_at + i]) - _SIGNED)
                 if ds > _DS_MAX:
                     ds = _DS_MAX
                 elif ds < 0 - _DS_MAX:
                     ds = 0 - _DS_MAX
-                v = int(k[v_at + i]) - _SIGNED
+                v = int(state[v_at + i]) - _SIGNED
                 # x = ds * per_s_q8 >> 8, split; then v += (x - v) * alpha >> 12, split
                 x = ds * per_s_hi + ((ds * per_s_lo) >> 8)
                 d = x - v
                 v += (d >> 12) * alpha + (((d & 4095) * alpha) >> 12)
             else:
                 v = 0
-                k[live_at + i] = 1
-            k[s_at + i] = s + _SIGNED
-            k[v_at + i] = v + _SIGNED
+                state[live_at + i] = 1
+            state[s_at + i] = s + _SIGNED
+            state[v_at + i] = v + _SIGNED
             # p = |v| ** 0.6 in Q10: q is |v| in 1/8 mm/s, scaled down by 32 (the result up
             # by 32 ** 0.6 = 8 exactly) until it fits the table
             q = (v if v >= 0 else 0 - v) >> 5
@@ -245,12 +245,12 @@ class SpindleEncoder:
                 shift += 3
             p = int(pow06[q]) << shift
             vel = (p >> 10) * gain + (((p & 1023) * gain) >> 10)  # gain * p >> 10, split
-            ia = int(k[_IA0]) - _SIGNED + (((int(k[_IA_LEN]) - _SIGNED) * s) >> 8)
-            ia += int(k[_FUS_IA]) + (vel if v >= 0 else 0 - vel)
-            ii = int(k[_II0]) - _SIGNED + (((int(k[_II_LEN]) - _SIGNED) * s) >> 8)
-            ii += int(k[_FUS_II])
-            k[rate_at + 2 * i] = (0 if ia < 0 else (top if ia > top else ia)) >> 4
-            k[rate_at + 2 * i + 1] = (0 if ii < 0 else (top if ii > top else ii)) >> 4
+            ia = int(state[_IA0]) - _SIGNED + (((int(state[_IA_LEN]) - _SIGNED) * s) >> 8)
+            ia += int(state[_FUS_IA]) + (vel if v >= 0 else 0 - vel)
+            ii = int(state[_II0]) - _SIGNED + (((int(state[_II_LEN]) - _SIGNED) * s) >> 8)
+            ii += int(state[_FUS_II])
+            state[rate_at + 2 * i] = (0 if ia < 0 else (top if ia > top else ia)) >> 4
+            state[rate_at + 2 * i + 1] = (0 if ii < 0 else (top if ii > top else ii)) >> 4
 
     @micropython.viper
     def emit(self, slot_buf, sink) -> int:
