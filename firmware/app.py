@@ -367,6 +367,7 @@ class Device:
         rate_hz = self.schedule.rate_mhz // 1000
         for f in self.fingers:
             f.begin(self.mux, rate_hz, now_ms)
+        self.bank.refresh()  # a sensor that failed its begin() waits for its back-off
         self.link.write(b"\x00", 1)  # end whatever partial frame the line holds
         self.announce()
         self.schedule.due_us = time.ticks_us()

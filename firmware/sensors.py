@@ -83,7 +83,8 @@ class Finger:
         self.faults = 0
         self.backoff_ms = self.retry_first
         self.retry_at_ms = 0
-        self.l_q12 = 0  # normalised length of the last good reading, Q12
+        self.l_q12 = 0  # normalised length of sample()'s last good reading, Q12 (the
+        # FingerBank's loop writes its lengths array instead)
 
     def bus_us(self, mux, i2c_hz):
         """Time one sample of this sensor holds the bus (and waits), in microseconds."""
@@ -206,11 +207,17 @@ class FingerBank:
     def use_bus(self, i2c):
         """Put the mux, every sensor and this loop on another bus (a test's, a benchmark's)."""
         self.i2c = self.mux.i2c = i2c
-        for i, f in enumerate(self.fingers):
+        for f in self.fingers:
             if f.kind == SENSOR_BENDLABS_1AXIS:
                 f.driver.i2c = i2c
             else:
                 f.driver.adc.i2c = i2c
+        self.refresh()
+
+    def refresh(self):
+        """Take the Fingers' states (after their begin(), which may fault them): the loop
+        reads a Bend Labs sensor itself only while it is up."""
+        for i, f in enumerate(self.fingers):
             up = f.kind == SENSOR_BENDLABS_1AXIS and f.state == SENSOR_OK
             self.table[_COLUMNS * i + _FAST] = up
 
@@ -261,6 +268,7 @@ class FingerBank:
                             break
                     got = 1 if got == 3 else 0
                 except OSError:
+                    got = 0  # a packet may have come before the bus failed
                     table[at + _FAST] = 0
                     fingers[i].fault(time.ticks_ms())
                 if got:

@@ -147,7 +147,32 @@ def bank():
     time.sleep_ms(120)  # past the first back-off (100 ms)
     run()
     run()
+    bank.use_bus(_SecondReadFails(bus))  # the thumb's angle packet comes, then the bus fails
+    run()
     return {"runs": runs, "calibration": [_MixedHand.CALIBRATION[f.name] for f in fingers]}
+
+
+class _SecondReadFails:
+    """A bus whose second read fails (EIO), as a sensor that stops answering mid-sample."""
+
+    def __init__(self, bus):
+        self.bus = bus
+        self.reads = 0
+
+    def writeto(self, addr, buf, stop=True):
+        return self.bus.writeto(addr, buf, stop)
+
+    def writeto_mem(self, *args, **kwargs):  # the ADC's transfers pass through
+        return self.bus.writeto_mem(*args, **kwargs)
+
+    def readfrom_mem_into(self, *args, **kwargs):
+        return self.bus.readfrom_mem_into(*args, **kwargs)
+
+    def readfrom_into(self, addr, buf, stop=True):
+        self.reads += 1
+        if self.reads == 2:
+            raise OSError(5)
+        return self.bus.readfrom_into(addr, buf, stop)
 
 
 def faults():

@@ -79,9 +79,11 @@ def test_the_sample_loop_reads_a_mixed_hand_and_isolates_a_nacking_sensor(firmwa
         assert run["present"] == [1, 0, 1, 1, 1] and run["states"][1] == SENSOR_FAULTED
         ok = [i for i in range(5) if i != 1]
         assert [run["lengths"][i] for i in ok] == [expected(run)[i] for i in ok]
-    back = runs[5:]
+    back = runs[5:7]
     assert back[0]["present"] == [1] * 5 and back[0]["states"] == [SENSOR_OK] * 5
     assert back[1]["lengths"] == expected(back[1])
+    cut = runs[7]  # the thumb's bus failed after its first packet: no reading, faulted
+    assert cut["present"] == [0, 1, 1, 1, 1] and cut["states"][0] == SENSOR_FAULTED
 
 
 def test_a_nacking_sensor_is_isolated_backed_off_and_recovered(firmware_check):
