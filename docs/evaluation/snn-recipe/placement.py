@@ -2,7 +2,8 @@
 grasps and scored on grasps of fresh placements, with touch (fingertips and skin) and
 proprioception each given either as the receptor spikes or as the raw channels, ON/OFF
 (explore.py's analog: each channel averaged over the 40 ms bin, standardised on the
-training set, split into relu(z) and relu(-z)).
+training set, split into relu(z) and relu(-z)); `--proprio analog-stretch` gives the
+stretch sensors' stretch channels only, without their angle.
 
     python docs/evaluation/snn-recipe/placement.py --touch spikes --proprio analog --seed 0 \\
         --train TRAIN_FOLDER TRAIN_TENSOR --test FOLDER TENSOR [--test FOLDER TENSOR ...]
@@ -60,6 +61,8 @@ class Inputs:
                 out.append(self.spikes.X[:, rows, : self.bins].astype(np.float32))
                 continue
             cols = [j for j, c in enumerate(self.raw_channels) if _is_proprio_raw(c) == proprio]
+            if kinds[part] == "analog-stretch":
+                cols = [j for j in cols if self.raw_channels[j].endswith(".stretch")]
             X = self.binned[:, :, cols]
             if part not in stats:
                 stats[part] = (X.mean(axis=(0, 1)), np.maximum(X.std(axis=(0, 1)), 1e-6))
@@ -80,8 +83,9 @@ def main():
     parser.add_argument("--train", nargs=2, required=True, metavar=("FOLDER", "TENSOR"))
     parser.add_argument("--test", nargs=2, action="append", required=True,
                         metavar=("FOLDER", "TENSOR"))  # fmt: skip
-    for part in PARTS:
-        parser.add_argument("--" + part, choices=("spikes", "analog"), default="spikes")
+    parser.add_argument("--touch", choices=("spikes", "analog"), default="spikes")
+    parser.add_argument("--proprio", choices=("spikes", "analog", "analog-stretch"),
+                        default="spikes")  # fmt: skip
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
     torch.set_num_threads(1)
