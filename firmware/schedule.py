@@ -50,7 +50,6 @@ class Schedule:
 
     def set_rate(self, rate_mhz):
         state = self._state
-        self.rate_mhz = rate_mhz
         state[_RATE_MHZ] = rate_mhz
         state[_BASE_US] = 1_000_000_000 // rate_mhz
         state[_REMAINDER] = 1_000_000_000 % rate_mhz
@@ -73,6 +72,10 @@ class Schedule:
     @property
     def period_us(self):
         return self._state[_PERIOD_US]
+
+    @property
+    def rate_mhz(self):
+        return self._state[_RATE_MHZ]
 
     @property
     def slots(self):
