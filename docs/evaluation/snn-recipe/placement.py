@@ -1,9 +1,11 @@
-"""The fifth round (docs/evaluation/snn-recipe/README.md): the SNN trained on one set of
+"""The fifth and sixth rounds (docs/evaluation/snn-recipe/README.md): the SNN trained on one set of
 grasps and scored on grasps of fresh placements, with touch (fingertips and skin) and
 proprioception each given either as the receptor spikes or as the raw channels, ON/OFF
 (explore.py's analog: each channel averaged over the 40 ms bin, standardised on the
 training set, split into relu(z) and relu(-z)); `--proprio analog-stretch` gives the
-stretch sensors' stretch channels only, without their angle.
+stretch sensors' stretch channels only, without their angle. `spikes-z` gives a part's spike
+counts in the analog's ON/OFF form, and `--centre PART ...` those parts' counts minus their
+training mean (signed).
 
     python docs/evaluation/snn-recipe/placement.py --touch spikes --proprio analog --seed 0 \\
         --train TRAIN_FOLDER TRAIN_TENSOR --test FOLDER TENSOR [--test FOLDER TENSOR ...]
@@ -49,21 +51,30 @@ class Inputs:
         self.raw_channels = raw.channels
         self.y = self.spikes.y
 
-    def matrix(self, kinds, stats):
+    def matrix(self, kinds, stats, centre=()):
         """(trials, inputs, bins): each part as kinds[part] says; stats keeps the training
         set's means and deviations of the analog parts."""
         out = []
         for part in PARTS:
             proprio = part == "proprio"
-            if kinds[part] == "spikes":
+            if kinds[part].startswith("spikes"):
                 rows = [k for k, c in enumerate(self.spikes.channels)
                         if _is_proprio_spikes(c) == proprio]  # fmt: skip
-                out.append(self.spikes.X[:, rows, : self.bins].astype(np.float32))
-                continue
-            cols = [j for j, c in enumerate(self.raw_channels) if _is_proprio_raw(c) == proprio]
-            if kinds[part] == "analog-stretch":
-                cols = [j for j in cols if self.raw_channels[j].endswith(".stretch")]
-            X = self.binned[:, :, cols]
+                counts = self.spikes.X[:, rows, : self.bins].astype(np.float32)
+                if kinds[part] == "spikes":
+                    if part in centre:  # minus the training set's mean count, signed
+                        if part not in stats:
+                            stats[part] = counts.mean(axis=(0, 2))[:, None]
+                        counts = counts - stats[part]
+                    out.append(counts)
+                    continue
+                X = counts.transpose(0, 2, 1)  # spikes-z: the counts, ON/OFF as the analog
+            else:
+                cols = [j for j, c in enumerate(self.raw_channels)
+                        if _is_proprio_raw(c) == proprio]  # fmt: skip
+                if kinds[part] == "analog-stretch":
+                    cols = [j for j in cols if self.raw_channels[j].endswith(".stretch")]
+                X = self.binned[:, :, cols]
             if part not in stats:
                 stats[part] = (X.mean(axis=(0, 1)), np.maximum(X.std(axis=(0, 1)), 1e-6))
             mean, std = stats[part]
@@ -83,26 +94,30 @@ def main():
     parser.add_argument("--train", nargs=2, required=True, metavar=("FOLDER", "TENSOR"))
     parser.add_argument("--test", nargs=2, action="append", required=True,
                         metavar=("FOLDER", "TENSOR"))  # fmt: skip
-    parser.add_argument("--touch", choices=("spikes", "analog"), default="spikes")
-    parser.add_argument("--proprio", choices=("spikes", "analog", "analog-stretch"),
+    parser.add_argument("--touch", choices=("spikes", "spikes-z", "analog"), default="spikes")
+    parser.add_argument("--proprio", choices=("spikes", "spikes-z", "analog", "analog-stretch"),
                         default="spikes")  # fmt: skip
+    parser.add_argument("--centre", nargs="*", choices=PARTS, default=(),
+                        help="parts whose spike counts lose their training mean")  # fmt: skip
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
     torch.set_num_threads(1)
     kinds = {part: getattr(args, part) for part in PARTS}
     stats = {}
     train = Inputs(*args.train)
-    X = train.matrix(kinds, stats)
+    X = train.matrix(kinds, stats, args.centre)
     clf = estimator.Classifier("snn", epochs=12, patience=100, seed=args.seed)
     start = time.time()
     clf.fit(X, train.y, n_classes=len(train.spikes.classes))
     scores, sizes = {}, {}
     for folder, tensor in args.test:
         test = Inputs(folder, tensor)
-        scores[folder] = clf.score(_fit_length(test.matrix(kinds, stats), X.shape[2]), test.y)
+        scores[folder] = clf.score(
+            _fit_length(test.matrix(kinds, stats, args.centre), X.shape[2]), test.y
+        )
         sizes[folder] = len(test.y)
     mean = sum(scores[k] * sizes[k] for k in scores) / sum(sizes.values())
-    result = {**kinds, "seed": args.seed, "fresh": mean, **scores,
+    result = {**kinds, "centre": args.centre, "seed": args.seed, "fresh": mean, **scores,
               "seconds": round(time.time() - start)}  # fmt: skip
     print("RESULT", json.dumps(result), flush=True)
 
