@@ -113,7 +113,7 @@ def test_bench_encoders_json(capsys):
     result = json.loads(capsys.readouterr().out)
     assert result["c_equals_numpy"] and result["streaming_equals_batch"]
     for key in ("c_neuron_updates_per_s", "numpy_neuron_updates_per_s", "speedup",
-                "realtime_factor_full_hand", "realtime_factor_full_hand_one_thread"):  # fmt: skip
+                "realtime_factor_full_hand"):  # fmt: skip
         assert result[key] > 0, key
     split = result["full_hand_us_per_simulated_s"]
     assert split["push"] > 0 and split["run_until"] > 0

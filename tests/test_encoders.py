@@ -3,8 +3,6 @@ bit), the dynamics the paper relies on, the documented gains, streaming against 
 the differentiator neuron."""
 
 import math
-import os
-import time
 
 import numpy as np
 import pytest
@@ -20,7 +18,7 @@ from neurohand.encoders.differentiator import (
 )
 from neurohand.encoders.exp64 import exp64
 from neurohand.encoders.hand import HandEncoder, encode_trial
-from neurohand.encoders.izhikevich import RA, SA, Population, _lib, simulate, simulate_reference
+from neurohand.encoders.izhikevich import RA, SA, Population, simulate, simulate_reference
 from neurohand.layout import Layout
 
 
@@ -286,31 +284,6 @@ def _source_samples(rng, source, n, t0=0.0):
     return times, values
 
 
-@pytest.mark.parametrize("portable", [False, True])
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_c_currents_are_the_numpy_currents_bit_for_bit(seed, portable):
-    rng = np.random.default_rng(seed)
-    _lib.nh_hand_force_portable(int(portable))  # the code for CPUs without AVX2
-    try:
-        _check_currents(rng)
-    finally:
-        _lib.nh_hand_force_portable(0)
-
-
-def _check_currents(rng):
-    for source in ("fingertip", "cell3"):
-        c_encoder, numpy_source = HandEncoder(threads=1), HandEncoder().sources[source]
-        t0 = 0.0
-        for n in (1, 7, 200, 1, 50):  # consecutive batches: the previous sample carries over
-            times, values = _source_samples(rng, source, n, t0)
-            t0 = times[-1]
-            c = c_encoder._c_currents(source, times, values)
-            with np.errstate(all="ignore"):
-                ref = numpy_source.currents(times, values)
-            assert c.dtype == ref.dtype == np.float32 and c.shape == ref.shape
-            assert np.array_equal(c.view(np.uint32), ref.view(np.uint32))
-
-
 def test_thermo_current_is_the_documented_tuning_curve():
     t = np.linspace(20, 60, 1001)
     sigma = currents.T_MAX_C - currents.T_A_C
@@ -337,7 +310,7 @@ def _reference_runs(ops, dt_ms=1.0, t0_s=0.0):
     numpy statement of the model: currents.py's currents in push order, each sample held
     from its step on (late samples from the encoder's next step; samples of a step in push
     order), the neurons by simulate_reference."""
-    encoder = HandEncoder(dt_ms=dt_ms, t0_s=t0_s, threads=1)  # its numpy _Sources only
+    encoder = HandEncoder(dt_ms=dt_ms, t0_s=t0_s)  # its _Sources' currents only
     step, runs, events, order = 0, [], [], 0
     for op in ops:
         if op[0] == "push":
@@ -385,14 +358,23 @@ def _awkward_ops(seed, duration=1.2):
     return ops
 
 
-# dt 1 ms: the kernel keeps u scaled by h = 0.5 (exact); dt 0.3 ms: it does not
-STREAMING_CASES = [(1, 0, 1.0), (2, 0, 1.0), (1, 1, 1.0), (2, 1, 1.0), (1, 0, 0.3), (2, 1, 0.3)]
+@pytest.mark.parametrize("seed, dt_ms", [(0, 1.0), (1, 1.0), (2, 1.0), (0, 0.3), (1, 0.3)])
+def test_streaming_encoder_follows_the_numpy_statement(seed, dt_ms):
+    encoder, n_spikes = _check_streaming(_awkward_ops(seed), dt_ms)
+    assert n_spikes > 1000
+    assert encoder.late_samples > 0 or seed  # the sequence has late samples
 
 
-@pytest.mark.parametrize("threads, seed, dt_ms", STREAMING_CASES)
-def test_streaming_core_follows_the_numpy_statement(seed, threads, dt_ms):
-    ops = _awkward_ops(seed)
-    encoder = HandEncoder(threads=threads, dt_ms=dt_ms)
+def _grasp_chunks(chunk_s, duration=3.0):
+    streams = _hand_streams(duration, 7)
+    edges = np.append(np.arange(0, duration, chunk_s), duration)
+    for start, end in zip(edges[:-1], edges[1:]):
+        yield end, {s: (t[(t >= start) & (t < end)], v[(t >= start) & (t < end)])
+                    for s, (t, v) in streams.items()}  # fmt: skip
+
+
+def _check_streaming(ops, dt_ms=1.0):
+    encoder = HandEncoder(dt_ms=dt_ms)
     got = []
     for op in ops:
         if op[0] == "push":
@@ -405,75 +387,49 @@ def test_streaming_core_follows_the_numpy_statement(seed, threads, dt_ms):
     assert len(got) == len(expected)
     for (gs, gn), (es, en) in zip(got, expected):
         assert np.array_equal(gs, es) and np.array_equal(gn, en)
-    assert sum(len(s) for s, _ in got) > 1000
-    assert encoder.late_samples > 0 or seed  # the sequence has late samples
+    return encoder, sum(len(s) for s, _ in got)
 
 
-def _grasp_chunks(chunk_s, duration=3.0):
-    streams = _hand_streams(duration, 7)
-    edges = np.append(np.arange(0, duration, chunk_s), duration)
-    for start, end in zip(edges[:-1], edges[1:]):
-        yield end, {s: (t[(t >= start) & (t < end)], v[(t >= start) & (t < end)])
-                    for s, (t, v) in streams.items()}  # fmt: skip
-
-
-def _stream_spikes(encoder, chunk_s):
-    out, used = [], set()
-    for end, chunk in _grasp_chunks(chunk_s):
-        for source, (times, values) in chunk.items():
-            encoder.push(source, times, values)
-        out.append(encoder.run_until(end))
-        used.add(encoder.threads_used)
-    return np.concatenate([s.step for s in out]), np.concatenate([s.neuron for s in out]), used
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_awkward_samples_follow_the_numpy_statement(seed):
+    # NaN, infinite and huge values, equal times, temperatures around T_max, in batches
+    rng = np.random.default_rng(seed)
+    ops, t0 = [], 0.0
+    for n in (1, 7, 200, 1, 50):
+        for source in ("fingertip", "cell3"):
+            times, values = _source_samples(rng, source, n, t0)
+            ops.append(("push", source, times, values))
+        t0 = times[-1]
+        ops.append(("run", t0 + 0.002))
+    with np.errstate(all="ignore"):
+        _, n_spikes = _check_streaming(ops)
+    assert n_spikes > 100
 
 
 @pytest.mark.parametrize("chunk_s", [0.013, 0.25, 1.0])
-def test_one_thread_two_threads_and_portable_code_give_the_same_spikes(chunk_s):
-    one = _stream_spikes(HandEncoder(threads=1), chunk_s)
-    two = _stream_spikes(HandEncoder(threads=2), chunk_s)
-    _lib.nh_hand_force_portable(1)  # the code for CPUs without AVX2
-    try:
-        portable = _stream_spikes(HandEncoder(threads=2), chunk_s)
-    finally:
-        _lib.nh_hand_force_portable(0)
-    assert one[2] == {1}
-    assert two[2] == ({1} if chunk_s < 0.05 else {2}) or HandEncoder(threads=2).threads == 1
-    for other in (two, portable):
-        assert np.array_equal(one[0], other[0]) and np.array_equal(one[1], other[1])
-    assert len(one[0]) > 1000
+def test_streaming_in_chunks_gives_the_batch_spikes(chunk_s):
+    encoder, parts = HandEncoder(), []
+    for end, chunk in _grasp_chunks(chunk_s):
+        for source, (times, values) in chunk.items():
+            encoder.push(source, times, values)
+        parts.append(encoder.run_until(end))
+    batch = encode_trial(_hand_streams(3.0, 7), 3.0)
+    assert np.array_equal(np.concatenate([p.step for p in parts]), batch.step)
+    assert np.array_equal(np.concatenate([p.neuron for p in parts]), batch.neuron)
+    assert len(batch.step) > 1000
 
 
-def test_an_encoder_keeps_working_in_a_forked_child():
-    if not hasattr(os, "fork"):
-        pytest.skip("no fork here")
-    encoder = HandEncoder(threads=2)
-    chunks = list(_grasp_chunks(0.5))
-    for source, (times, values) in chunks[0][1].items():
-        encoder.push(source, times, values)
-    encoder.run_until(chunks[0][0])
-    pid = os.fork()
-    if pid == 0:  # the child: the parent's worker thread is not here
-        code = 1
-        try:
-            for end, chunk in chunks[1:]:
-                for source, (times, values) in chunk.items():
-                    encoder.push(source, times, values)
-                encoder.run_until(end)
-            code = 0
-        finally:
-            os._exit(code)
-    for _ in range(600):
-        done, status = os.waitpid(pid, os.WNOHANG)
-        if done:
-            break
-        time.sleep(0.1)
-    else:
-        os.kill(pid, 9)
-        os.waitpid(pid, 0)
-        pytest.fail("the forked child hung")
-    assert os.waitstatus_to_exitcode(status) == 0
-
-
-def test_threads_must_be_one_or_two():
-    with pytest.raises(ValueError, match="threads must be 1 or 2"):
-        HandEncoder(threads=3)
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_c_currents_are_the_numpy_currents_bit_for_bit(seed):
+    rng = np.random.default_rng(seed)
+    for source in ("fingertip", "cell3"):
+        c_source, numpy_source = (HandEncoder().sources[source] for _ in range(2))
+        t0 = 0.0
+        for n in (1, 7, 200, 1, 50):  # consecutive batches: the previous sample carries over
+            times, values = _source_samples(rng, source, n, t0)
+            t0 = times[-1]
+            c = c_source.c_currents(times, np.ascontiguousarray(values))
+            with np.errstate(all="ignore"):
+                ref = numpy_source.currents(times, values)
+            assert c.dtype == ref.dtype == np.float32 and c.shape == ref.shape
+            assert np.array_equal(c.view(np.uint32), ref.view(np.uint32))

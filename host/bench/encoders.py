@@ -7,10 +7,9 @@ each skin cell sending event-driven updates (40 % of its 250 Hz samples) of a pr
 noise and a warming contact. Both implementations get the same held input currents
 (1 ms steps); the C figure is also given for a large population, where per-step overhead
 vanishes. The full-hand real-time factor runs the streaming encoder (samples pushed per
-source, then run_until) with chunks of the given length: simulated seconds per wall second,
-with the encoder's default threads (`full_hand_threads`: 2 where two CPUs are free) and,
-side by side, with one thread. `full_hand_us_per_simulated_s` splits the headline figure
-(1 s chunks, default threads) into the time in push and in run_until, per simulated second.
+source, then run_until) with chunks of the given length: simulated seconds per wall second.
+`full_hand_us_per_simulated_s` splits the headline figure (1 s chunks) into the time in push
+and in run_until, per simulated second.
 """
 
 import time
@@ -86,9 +85,9 @@ def chunk_streams(streams, duration_s, chunk_s):
     return slices
 
 
-def _stream(streams, duration_s, chunk_s, threads=None):
+def _stream(streams, duration_s, chunk_s):
     """(wall s, [Spikes per chunk], s in push, s in run_until) of one streaming pass."""
-    encoder = HandEncoder(threads=threads)
+    encoder = HandEncoder()
     slices = chunk_streams(streams, duration_s, chunk_s)
     clock = time.perf_counter
     out, pushing, running = [], 0.0, 0.0
@@ -122,21 +121,19 @@ def run(args):
     big_s, _ = _best(lambda: izhikevich.simulate(big, izhikevich.SA), 3)
 
     batch = encode_trial(streams, args.seconds, layout)
-    threads = HandEncoder(layout).threads
-    factors, factors_one = {}, {}
+    factors = {}
     identical = True
     for chunk_ms in (20, 100, 1000, int(args.seconds * 1000)):
-        for out, n_threads in ((factors, None), (factors_one, 1)):
-            wall, parts, pushing, running = min(
-                (_stream(streams, args.seconds, chunk_ms / 1000, n_threads) for _ in range(3)),
-                key=lambda r: r[0],
-            )
-            out[str(chunk_ms)] = round(args.seconds / wall)
-            if chunk_ms == 1000 and n_threads is None:  # where the headline's time goes
-                split = {"push": pushing, "run_until": running}
-                split = {k: round(v / args.seconds * 1e6, 1) for k, v in split.items()}
-            identical &= np.array_equal(np.concatenate([p.neuron for p in parts]), batch.neuron)
-            identical &= np.array_equal(np.concatenate([p.step for p in parts]), batch.step)
+        wall, parts, pushing, running = min(
+            (_stream(streams, args.seconds, chunk_ms / 1000) for _ in range(3)),
+            key=lambda r: r[0],
+        )
+        factors[str(chunk_ms)] = round(args.seconds / wall)
+        if chunk_ms == 1000:  # where the headline's time goes
+            split = {"push": pushing, "run_until": running}
+            split = {k: round(v / args.seconds * 1e6, 1) for k, v in split.items()}
+        identical &= np.array_equal(np.concatenate([p.neuron for p in parts]), batch.neuron)
+        identical &= np.array_equal(np.concatenate([p.step for p in parts]), batch.step)
 
     updates = n * n_steps
     return {
@@ -153,9 +150,6 @@ def run(args):
         "realtime_factor_full_hand": factors["1000"],
         "full_hand_us_per_simulated_s": split,
         "realtime_factor_by_chunk_ms": factors,
-        "full_hand_threads": threads,
-        "realtime_factor_full_hand_one_thread": factors_one["1000"],
-        "realtime_factor_by_chunk_ms_one_thread": factors_one,
         "streaming_equals_batch": bool(identical),
         "kernel_only_realtime_factor": round(args.seconds / c_s),
     }

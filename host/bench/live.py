@@ -80,7 +80,7 @@ def _run(args):
     model = {"model": "snn", "classes": ["class%d" % k for k in range(37)],
              "inputs": {"channels": channels, "bin_ms": args.bin_ms}}  # fmt: skip
     live = LiveClassifier(model, _Network(network))
-    encoder = HandEncoder(layout, threads=1)
+    encoder = HandEncoder(layout)
     binner = Binner(channels, args.bin_ms)
     binner.register("host", layout.neuron_names())
     binner.register("esp32", names[layout.n_neurons :])

@@ -4,9 +4,11 @@
  * this code must match bit for bit: float32 state, the same operations in the same order,
  * no contraction into fused multiply-adds (built with -ffp-contract=off). */
 
+#include <math.h>
 #include <stdint.h>
 #include <string.h>
-#include <math.h>
+
+#include "receptors.h"
 
 #if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
 #include <immintrin.h>

@@ -2,7 +2,7 @@
 what `neurohand encode` writes and training reads. The paper's hand's trials go through its
 receptor models and the firmware's spindle encoder (trial.py); another hand's streams are
 encoded by channel kind (by_kind.py) with a calibration fitted on the folder's trials or
-given (a model's). Trials are encoded in parallel, one process per CPU, each on one thread.
+given (a model's). Trials are encoded in parallel, one process per CPU.
 """
 
 import os
@@ -14,7 +14,6 @@ from ..dataset.spikes import SpikeTensor, bin_spikes
 from ..dataset.trial import DatasetError
 from . import by_kind
 from . import trial as trial_encoding
-from .hand import use_one_thread
 
 
 def _encode_one(args):
@@ -63,8 +62,8 @@ def encode_dataset(dataset, bin_ms=20.0, workers=None, seed=0, progress=None, ca
             if progress:
                 progress(1)
     else:
-        # one process per CPU, each encoding on one thread: no oversubscription
-        pool = ProcessPoolExecutor(workers, initializer=use_one_thread)
+        # one process per CPU (the encoders are single-threaded)
+        pool = ProcessPoolExecutor(workers)
         try:
             for result in pool.map(_encode_one, jobs, chunksize=8):
                 results.append(result)

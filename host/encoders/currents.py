@@ -31,15 +31,14 @@ checks this table):
 
 The state a streaming encoder carries is the previous sample of each RA channel.
 
-The float operations, which the C encoder (csrc/hand.c) repeats one for one: everything in
-float64, rounded once to float32 at the end (as `astype(np.float32)`):
+The float operations: everything in float64, rounded once to float32 at the end:
     SA       gain * |x|
     RA       dt = max(t - t_prev, T_s)  (NaN stays NaN);  rate = |x - x_prev| * (1 / dt) if
              dt > 0 else 0;  gain * rate.  (t_prev, x_prev) = (t, x) for a channel's first
              sample
     thermo   q = T_max - T;  I_max if T >= T_max else I_max * exp((-0.5 * (q * q)) / sigma^2)
-             with sigma^2 computed as sigma**2 in Python and exp that of exp64.py, whose fixed
-             operations numpy and C compute alike
+             with sigma^2 computed as sigma**2 in Python and exp that of exp64.py (the same bits on
+             every machine)
 """
 
 from dataclasses import dataclass

@@ -1,11 +1,10 @@
 """exp(x) in float64 by a fixed sequence of operations, the same in numpy and in C.
 
-The thermoreceptor's tuning curve needs exp, and the C encoder must give the numpy
-reference's currents bit for bit. A C library's exp and numpy's own differ in the last bit
-on some inputs and CPUs, and calling the C library once per value is slow; this one is
-plain multiplies and adds, which IEEE 754 rounds the same everywhere, so both sides compute
-it identically (csrc/hand.c vectorizes it, 4 values at a time). It is accurate to about one
-unit in the last place of a float64, far below the float32 rounding the currents get:
+The thermoreceptor's tuning curve needs exp, and a trial must give the same spikes on every
+machine. numpy's exp may differ in the last bit between CPUs and builds (its SIMD paths);
+this one is plain multiplies and adds, which IEEE 754 rounds the same everywhere. It is
+accurate to about one unit in the last place of a float64, far below the float32 rounding
+the currents get:
 
     k = rint(x / ln 2)                              (round half to even)
     r = (x - k LN2_HI) - k LN2_LO                   |r| <= ln 2 / 2; k LN2_HI is exact
@@ -13,13 +12,12 @@ unit in the last place of a float64, far below the float32 rounding the currents
     exp(x) = p 2^k                                  exact (2^k is a normal number)
 
 with x < -700 giving 0 (exp(-700) is 1e-304), x > 709 giving inf, and NaN staying NaN.
-
-This file uses only the standard library and numpy: the C build (receptors_build.py)
-reads `c_constants()` from it, so the constants have this one definition.
 """
 
 from fractions import Fraction
 from math import factorial
+
+import numpy as np
 
 INV_LN2 = 1.4426950408889634  # 1 / ln 2, rounded to float64
 LN2_HI = 0.6931471803691238  # ln 2 to 32 bits: k LN2_HI is exact for |k| < 2^20
@@ -31,8 +29,6 @@ COEFFICIENTS = tuple(float(Fraction(1, factorial(j))) for j in range(DEGREE + 1)
 
 def exp64(x):
     """exp of a float64 array (or scalar) by the operations of the module docstring."""
-    import numpy as np
-
     x = np.asarray(x, dtype=np.float64)
     inside = np.clip(x, LOW, HIGH)
     with np.errstate(invalid="ignore"):
@@ -44,18 +40,3 @@ def exp64(x):
         y = np.ldexp(p, np.where(np.isnan(k), 0, k).astype(np.int64))
     y = np.where(x < LOW, 0.0, np.where(x > HIGH, np.inf, y))
     return np.where(np.isnan(x), x, y)
-
-
-def c_constants():
-    """The constants as C source, exact (hexadecimal floats), for csrc/hand.c."""
-    lines = [
-        "#define NH_EXP_INV_LN2 %s" % INV_LN2.hex(),
-        "#define NH_EXP_LN2_HI %s" % LN2_HI.hex(),
-        "#define NH_EXP_LN2_LO %s" % LN2_LO.hex(),
-        "#define NH_EXP_LOW %s" % LOW.hex(),
-        "#define NH_EXP_HIGH %s" % HIGH.hex(),
-        "#define NH_EXP_DEGREE %d" % DEGREE,
-        "static const double NH_EXP_COEFFICIENTS[%d] = {%s};"
-        % (DEGREE + 1, ", ".join(c.hex() for c in COEFFICIENTS)),
-    ]
-    return "\n".join(lines) + "\n"

@@ -14,27 +14,33 @@ Two entry points with identical spikes:
 A sample that arrives for a step already run is applied at the next step and counted
 (`late_samples`): run_until only as far as every source has delivered.
 
-The work is C (csrc/hand.c). push computes the samples' steps and keeps a copy of them;
-run_until turns them into input currents (the float operations of currents.py, which
-`_Source.currents` states in numpy; the tests check that both give the same float32
-currents), applies them as held inputs and steps the neurons (the operations of
-izhikevich.py). With `threads=2` (the default where two CPUs are free) a long run_until
-splits the neurons into two halves, each with the currents of the sources that start in it,
-on two threads; the spikes do not depend on it. The second thread exists as long as the
-encoder does; after a run it waits for the next one, spinning for up to 0.3 ms before it
-sleeps. An encoder is not safe to use from two Python threads at once.
+push computes the samples' steps and their input currents (currents.py, in C:
+csrc/currents.c) and queues them;
+run_until hands the queued samples that are due to the receptor kernel as events that set
+the held inputs of their source's neurons, and steps the neurons (izhikevich.run_events,
+csrc/receptors.c: the operations of izhikevich.py), the kernel every receptor neuron of
+the host runs. Both C parts follow a numpy statement bit for bit (currents.py, and
+izhikevich.simulate_reference), which the tests check.
 """
 
 import math
-import os
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..layout import ACCELERATION, FINGERTIP_RATE_HZ, RA, SA, SKIN_RATE_HZ, THERMO, Layout
-from . import izhikevich
+from . import exp64, izhikevich
 from .currents import DEFAULT_GAINS, ra_current, sa_current, thermo_current
 from .izhikevich import _ffi, _lib
+
+_C_TYPES = {np.dtype(t): _ffi.typeof(c) for t, c in
+            ((np.float64, "double[]"), (np.float32, "float[]"), (np.int32, "int32_t[]"),
+             (np.int64, "int64_t[]"))}  # fmt: skip
+
+
+def _ptr(array):
+    """A C pointer into a contiguous numpy array, which keeps the array alive."""
+    return _ffi.from_buffer(_C_TYPES[array.dtype], array)
 
 
 @dataclass
@@ -42,9 +48,6 @@ class Spikes:
     neuron: np.ndarray  # int32 neuron ids of the layout
     time_s: np.ndarray  # float64, start of the step the spike is recorded at
     step: np.ndarray  # int64 step index since the encoder's t0
-
-
-_KIND = {SA: 0, RA: 1, THERMO: 2}  # csrc/hand.c's NH_SA, NH_RA, NH_THERMO
 
 
 def _gain(gains, channel, receptor):
@@ -60,9 +63,19 @@ def _gain(gains, channel, receptor):
     return gains.ra_fingertip_per_n_per_s if fingertip else gains.ra_skin_per_n_per_s
 
 
+_KIND = {SA: 0, RA: 1, THERMO: 2}  # csrc/receptors.h's NH_SA, NH_RA, NH_THERMO
+_EXP_CONSTANTS = np.array(
+    [exp64.INV_LN2, exp64.LN2_HI, exp64.LN2_LO, exp64.LOW, exp64.HIGH, *exp64.COEFFICIENTS]
+)
+
+
 class _Source:
     """A source's slice of the layout: its channels, its neurons, how to compute their
-    currents from a sample, and the previous sample its RA neurons need."""
+    currents from a sample, and the previous sample its RA neurons need.
+
+    `currents` is the numpy statement of the currents and `c_currents` computes the same
+    float32 values in C (csrc/currents.c), one call per push; each keeps its own previous
+    sample, so a source uses one of them (the encoder: c_currents; the tests compare both)."""
 
     def __init__(self, layout, channel_ids, gains, rate_hz):
         self.channel_ids = np.asarray(channel_ids)
@@ -78,16 +91,11 @@ class _Source:
         kind, column, gain = [], [], []
         for j, k in enumerate(neurons):
             n = layout.neurons[k]
-            channel = layout.channels[n.channel]
-            g = _gain(gains, channel, n.receptor)
+            g = _gain(gains, layout.channels[n.channel], n.receptor)
             by_kind[n.receptor].append((j, position[n.channel], g))
             kind.append(_KIND[n.receptor])
             column.append(position[n.channel])
             gain.append(g)
-        # per neuron, for the C encoder: receptor, input column, gain
-        self.kind = np.array(kind, dtype=np.int32)
-        self.column = np.array(column, dtype=np.int32)
-        self.gain = np.array(gain, dtype=np.float64)
         # (output columns, input columns, gains) per receptor type, for vector arithmetic
         self.sa, self.ra, self.thermo = (
             tuple(np.array(x) for x in zip(*by_kind[r])) if by_kind[r] else None
@@ -95,10 +103,20 @@ class _Source:
         )
         self.gains = gains
         self.previous = None
+        # the C path's per-neuron receptor, input column and gain, and its previous sample
+        self._c = {
+            "kind": np.array(kind, dtype=np.int32), "column": np.array(column, dtype=np.int32),
+            "gain": np.array(gain, dtype=np.float64),
+            "previous": np.zeros(1 + len(channel_ids)), "has_previous": np.zeros(1, np.int32),
+        }  # fmt: skip
+        self._c_args = [_ptr(self._c[k]) for k in ("kind", "column", "gain")]
+        self._c_args += [self.min_interval_s, gains.t_max_c, (gains.t_max_c - gains.t_a_c) ** 2,
+                         gains.i_max, _ptr(_EXP_CONSTANTS), exp64.DEGREE,
+                         _ptr(self._c["previous"]), _ptr(self._c["has_previous"])]  # fmt: skip
 
     def currents(self, times_s, values):
-        """(n, n_neurons) float32 input currents of samples (n, n_channels): the numpy
-        statement of what the C encoder computes (float64, then rounded to float32)."""
+        """(n, n_neurons) float32 input currents of samples (n, n_channels), computed in
+        float64 and rounded once; the RA neurons' previous sample moves on."""
         out = np.empty((len(values), self.n_neurons), dtype=np.float64)
         if self.sa is not None:
             out[:, self.sa[0]] = sa_current(values[:, self.sa[1]], self.sa[2])
@@ -111,18 +129,17 @@ class _Source:
             out[:, self.thermo[0]] = thermo_current(values[:, self.thermo[1]], self.gains)
         return out.astype(np.float32)
 
-
-# A run uses two threads from this many steps x vectors of 8 neurons on (the paper's hand:
-# 13 vectors, so runs of 77 steps and more): below it, handing half the work to the other
-# thread costs about what it saves.
-TWO_THREADS_MIN = 1000
+    def c_currents(self, times_s, values):
+        """The same currents by csrc/currents.c: times_s (n,) and values (n, n_channels),
+        C-contiguous float64."""
+        out = np.empty((len(times_s), self.n_neurons), dtype=np.float32)
+        _lib.nh_currents(len(times_s), _ptr(times_s), _ptr(values), len(self.channel_ids),
+                         self.n_neurons, *self._c_args, _ptr(out))  # fmt: skip
+        return out
 
 
 _NDARRAY = np.ndarray
 _F64 = np.dtype(np.float64)
-_from_buffer = _ffi.from_buffer
-# the C types, looked up once (from_buffer with a type is faster than with its name)
-_DOUBLES, _INT32S, _INT64S = (_ffi.typeof(t) for t in ("double[]", "int32_t[]", "int64_t[]"))
 
 
 def _as_times(times_s):
@@ -135,44 +152,20 @@ def _as_times(times_s):
     return times_s
 
 
-_one_thread = False
-
-
-def use_one_thread():
-    """From now on, encoders of this process default to one thread (for a worker process of
-    a pool that already runs one process per CPU: two threads each would oversubscribe)."""
-    global _one_thread
-    _one_thread = True
-
-
-def default_threads():
-    """2 where this process may run on two or more CPUs, else 1 (1 after use_one_thread)."""
-    if _one_thread:
-        return 1
-    try:
-        cpus = len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        cpus = os.cpu_count() or 1
-    return 2 if cpus >= 2 else 1
-
-
 class HandEncoder:
     """Streaming encoder of the layout's host-side neurons (see the module docstring).
 
     sources: "fingertip" (values (n, 3 x fingertips) in N, sensor-major Fx Fy Fz) and each
     skin cell "cellN" (values (n, 8): 3 forces N, 3 accelerations g, 2 temperatures C).
-    threads: 1 or 2 (None: `default_threads()`), the most a run_until uses.
+    population: the neurons' state (izhikevich.Population), advanced by run_until.
     """
 
-    def __init__(self, layout=None, gains=DEFAULT_GAINS, dt_ms=1.0, t0_s=0.0, threads=None):
+    def __init__(self, layout=None, gains=DEFAULT_GAINS, dt_ms=1.0, t0_s=0.0):
         self.layout = layout if layout is not None else Layout()
         self.gains = gains
         self.dt_ms = dt_ms
         self.t0_s = t0_s
-        self.threads = default_threads() if threads is None else int(threads)
-        if self.threads not in (1, 2):
-            raise ValueError("threads must be 1 or 2, got %r" % (threads,))
-        self.population = izhikevich.Population(self.population_params())
+        self._kernel = izhikevich.Kernel(izhikevich.Population(self.population_params()), dt_ms)
         self.sources = {}
         fingertip = self.layout.group_channels("fingertip")
         if fingertip:
@@ -183,48 +176,14 @@ class HandEncoder:
             self.sources[name] = _Source(self.layout, ids, gains, SKIN_RATE_HZ)
         self.step = 0  # steps run so far
         self.late_samples = 0
-        self._index = {name: k for k, name in enumerate(self.sources)}
-        self._widths = [len(src.channel_ids) for src in self.sources.values()]
-        self._threads_used = _ffi.new("int32_t *", 0)
-        self._c = self._new_core()
+        self._widths = {name: len(src.channel_ids) for name, src in self.sources.items()}
+        # the samples not yet applied, in push order: (steps, first neuron, currents)
+        self._queued = []
 
-    def _new_core(self):
-        """The C encoder (csrc/hand.c), bound to self.population's arrays."""
-        pop = self.population
-        h, hk004, k1, decay, gain = izhikevich.step_constants(
-            self.dt_ms, pop.padded("a"), pop.padded("b")
-        )
-        srcs = list(self.sources.values())
-        arrays = {
-            "first": np.array([s.first_neuron for s in srcs], dtype=np.int32),
-            "count": np.array([s.n_neurons for s in srcs], dtype=np.int32),
-            "channels": np.array([len(s.channel_ids) for s in srcs], dtype=np.int32),
-            "min_interval": np.array([s.min_interval_s for s in srcs], dtype=np.float64),
-            "kind": np.concatenate([s.kind for s in srcs] + [np.zeros(0, np.int32)]),
-            "column": np.concatenate([s.column for s in srcs] + [np.zeros(0, np.int32)]),
-            "gain": np.concatenate([s.gain for s in srcs] + [np.zeros(0)]),
-        }
-        ctypes = {"int32": "int32_t[]", "float64": "double[]", "float32": "float[]"}
-        ptr = {k: _ffi.from_buffer(ctypes[str(a.dtype)], a) for k, a in arrays.items()}
-        # the C encoder copies `arrays`, and keeps pointers to these: they live with self
-        self._constants = (pop, decay, gain)
-        state = [_ffi.from_buffer("float[]", pop.padded(k)) for k in ("v", "u", "current")]
-        params = [_ffi.from_buffer("float[]", a) for a in (decay, gain)]
-        params += [_ffi.from_buffer("float[]", pop.padded(k)) for k in ("c", "d", "v_peak")]
-        sigma = self.gains.t_max_c - self.gains.t_a_c
-        core = _lib.nh_hand_new(
-            pop.n_padded, len(srcs), ptr["first"], ptr["count"], ptr["channels"],
-            ptr["min_interval"], ptr["kind"], ptr["column"], ptr["gain"], *state, *params,
-            float(h), float(hk004), float(k1), float(self.t0_s), float(self.dt_ms),
-            float(self.gains.t_max_c), float(sigma**2), float(self.gains.i_max),
-            TWO_THREADS_MIN,
-        )  # fmt: skip
-        if core == _ffi.NULL:
-            raise MemoryError("cannot allocate the hand encoder")
-        core = _ffi.gc(core, _lib.nh_hand_free)
-        if self.threads == 2 and _lib.nh_hand_start_worker(core) != 0:
-            self.threads = 1  # no thread could be started
-        return core
+    @property
+    def population(self):
+        """The neurons' state (izhikevich.Population), advanced by run_until."""
+        return self._kernel.population
 
     def population_params(self):
         """IzhikevichParams of each neuron: SA, RA, and RA for the thermoreceptors."""
@@ -233,76 +192,70 @@ class HandEncoder:
 
     def push(self, source, times_s, values):
         """Samples of one source: times_s (n,) seconds, increasing; values (n, channels)."""
-        index = self._index.get(source)
-        if index is None:
+        width = self._widths.get(source)
+        if width is None:
             raise ValueError("unknown source %r (known: %s)" % (source, ", ".join(self.sources)))
-        # the common case (float64 arrays of the right shape) takes few Python operations
         if type(times_s) is not _NDARRAY or times_s.dtype is not _F64 or times_s.ndim != 1:
             times_s = _as_times(times_s)
-        if type(values) is not _NDARRAY or values.dtype is not _F64:
-            values = np.asarray(values, dtype=np.float64)
+        values = np.asarray(values, dtype=np.float64)
         n = len(times_s)
-        if values.shape != (n, self._widths[index]):
+        if values.shape != (n, width):
             values = values.reshape(n, values.size // max(n, 1))
-            if n and values.shape[1] != self._widths[index]:
+            if n and values.shape[1] != width:
                 raise ValueError(
-                    "%s sends %d values per sample, got %d"
-                    % (source, self._widths[index], values.shape[1])
+                    "%s sends %d values per sample, got %d" % (source, width, values.shape[1])
                 )
         if not n:
             return
-        try:
-            times_p, values_p = _from_buffer(_DOUBLES, times_s), _from_buffer(_DOUBLES, values)
-        except ValueError:  # not C-contiguous
-            times_p = _from_buffer(_DOUBLES, np.ascontiguousarray(times_s))
-            values_p = _from_buffer(_DOUBLES, np.ascontiguousarray(values))
-        late = _lib.nh_hand_push(self._c, index, n, times_p, values_p, self.step)
-        if late:
-            if late < 0:
-                raise MemoryError("cannot keep the samples of %s" % source)
-            self.late_samples += late
+        if not (values.flags.c_contiguous and times_s.flags.c_contiguous):
+            times_s, values = np.ascontiguousarray(times_s), np.ascontiguousarray(values)
+        steps = np.empty(n, dtype=np.int64)
+        self.late_samples += _lib.nh_sample_steps(
+            n, _ptr(times_s), self.t0_s, self.dt_ms, self.step, _ptr(steps)
+        )
+        src = self.sources[source]
+        self._queued.append((steps, src.first_neuron, src.c_currents(times_s, values)))
 
     def run_until(self, t_s):
         """Run the steps that start before t_s; returns their Spikes."""
-        if self.population is not self._constants[0]:
-            raise RuntimeError("HandEncoder.population cannot be replaced")
         end = math.ceil((t_s - self.t0_s) * 1000.0 / self.dt_ms - 1e-9)
         n_steps = end - self.step if end > self.step else 0
-        count = _lib.nh_hand_run(self._c, self.step, n_steps, self.threads, self._threads_used)
-        if count < 0:
-            raise MemoryError("out of memory for the spikes of the hand encoder")
-        neuron = np.empty(count, dtype=np.int32)
-        step = np.empty(count, dtype=np.int64)
-        time_s = np.empty(count, dtype=np.float64)
-        if count:
-            _lib.nh_hand_take(
-                self._c, _from_buffer(_INT32S, neuron), _from_buffer(_INT64S, step),
-                _from_buffer(_DOUBLES, time_s),
-            )  # fmt: skip
+        step, neuron = self._kernel.run(n_steps, *self._take_due(self.step + n_steps))
+        step += self.step
         self.step += n_steps
-        return Spikes(neuron, time_s, step)
+        return Spikes(neuron, self.t0_s + (step * float(self.dt_ms)) * 1e-3, step)
 
-    @property
-    def threads_used(self):
-        """Threads the last run_until used (1 or 2)."""
-        return int(self._threads_used[0])
+    def _take_due(self, end):
+        """The queued samples due before step `end`, taken off the queue, as the kernel's
+        events (steps relative to self.step) in step order, samples of one step in push
+        order; those due later stay queued."""
+        due, kept = [], []
+        for steps, first, currents in self._queued:
+            if steps.max() >= end:  # some wait for a later run
+                later = steps >= end
+                kept.append((steps[later], first, currents[later]))
+                steps, currents = steps[~later], currents[~later]
+            if len(steps):
+                due.append((steps, first, currents))
+        self._queued = kept
+        if not due:
+            return _NO_EVENTS
+        lengths = [len(d[0]) for d in due]
+        steps = np.concatenate([d[0] for d in due]) - self.step
+        first = np.repeat(np.array([d[1] for d in due], np.int32), lengths)
+        count = np.repeat(np.array([d[2].shape[1] for d in due], np.int32), lengths)
+        values = np.concatenate([d[2].ravel() for d in due])
+        if len(due) > 1 or (np.diff(steps) < 0).any():
+            order = np.argsort(steps, kind="stable")  # keeps the push order within a step
+            starts = (np.cumsum(count) - count)[order]
+            steps, first, count = steps[order], first[order], count[order]
+            within = np.arange(len(values)) - np.repeat(np.cumsum(count) - count, count)
+            values = values[np.repeat(starts, count) + within]
+        return steps, first, count, values
 
-    def _c_currents(self, source, times_s, values):
-        """(n, neurons of the source) float32 currents of samples, computed by the C code
-        that run_until uses, without queueing them; the source's previous sample moves on.
-        For the tests, against the numpy statement `self.sources[source].currents`, on an
-        encoder without samples waiting for a run."""
-        index = self._index[source]
-        times_s = np.ascontiguousarray(times_s, dtype=np.float64)
-        values = np.ascontiguousarray(values, dtype=np.float64).reshape(len(times_s), -1)
-        if values.shape[1] != self._widths[index]:
-            raise ValueError("%s sends %d values per sample" % (source, self._widths[index]))
-        out = np.empty((len(times_s), self.sources[source].n_neurons), dtype=np.float32)
-        _lib.nh_hand_currents(
-            self._c, index, len(times_s), _ffi.from_buffer("double[]", times_s),
-            _ffi.from_buffer("double[]", values), _ffi.from_buffer("float[]", out),
-        )  # fmt: skip
-        return out
+
+_NO_EVENTS = (np.zeros(0, np.int64), np.zeros(0, np.int32), np.zeros(0, np.int32),
+              np.zeros(0, np.float32))  # fmt: skip
 
 
 def encode_trial(streams, duration_s, layout=None, gains=DEFAULT_GAINS, dt_ms=1.0, t0_s=0.0):

@@ -23,11 +23,10 @@ with the products and sums of constants rounded to float32 once. The half step i
 textbook v + h (0.04 v^2 + 5 v + 140 - u + I) with v folded into the linear term, which saves
 one of its five operations; it rounds differently from the textbook order, so a spike can
 move by a step where a crossing of v_peak is close (the rates of currents.py's table moved by
-up to 4 spikes/s when this form replaced v + ((h0.04 v + h5) v + hw)). The C extension and
-`simulate_reference` give the same spikes bit for bit (and so does the hand encoder's
-streaming core, csrc/hand.c, which runs the same operations on blocks of neurons, many steps
-at a time). Neurons start at rest (the stable fixed point for
-I = 0), so nothing fires before an input arrives.
+up to 4 spikes/s when this form replaced v + ((h0.04 v + h5) v + hw)). The C extension
+(csrc/receptors.c, which the hand encoder runs too) and `simulate_reference` give the same
+spikes bit for bit. Neurons start at rest (the stable fixed point for I = 0), so nothing
+fires before an input arrives.
 
 Parameters from the paper's Table (docs/references.md [paper]): SA a 0.02, b 0.2, c -65, d 8;
 RA a 0.02, b 0.25, c -55, d 4; both v_peak 30 mV.
@@ -115,46 +114,65 @@ def _ptr(array, ctype):
     return _ffi.from_buffer(ctype + "[]", array)
 
 
+class Kernel:
+    """The C kernel (csrc/receptors.c) bound to a population, which it advances in place, and
+    to a step of dt_ms: the constants and the C pointers are made once, for callers that run
+    it often in short pieces (the streaming hand encoder)."""
+
+    def __init__(self, population, dt_ms):
+        self.population = pop = population
+        h, hk004, k1, decay, gain = step_constants(dt_ms, pop.padded("a"), pop.padded("b"))
+        self._n = n = pop.n_padded
+        self._done = np.zeros(2, dtype=np.int64)  # steps, events done by the last call
+        self._scratch = (np.empty(n // _LANES, dtype=np.uint8), np.empty(n, dtype=np.float32))
+        self._constants = (decay, gain)  # the pointers below keep them alive too
+        self._head = [n] + [_ptr(pop.padded(k), "float") for k in ("v", "u", "current")]
+        self._head += [_ptr(decay, "float"), _ptr(gain, "float")]
+        self._head += [_ptr(pop.padded(k), "float") for k in ("c", "d", "v_peak")]
+        self._head += [float(h), float(hk004), float(k1)]
+        self._tail = [_ffi.from_buffer("int64_t[]", self._done[i : i + 1]) for i in (0, 1)]
+        self._tail += [_ptr(self._scratch[0], "uint8_t"), _ptr(self._scratch[1], "float")]
+
+    def run(self, n_steps, ev_step, ev_first, ev_count, ev_values):
+        """Advance n_steps steps with held currents changed by events (csrc/receptors.c;
+        ev_step relative to this call, sorted; int64, int32, int32 and float32 arrays).
+        Returns (spike_step, spike_neuron) as int64 / int32 arrays, in step order."""
+        n = self._n
+        capacity = max(4 * n, min(n_steps * n, 1 << 20))
+        steps_out, neurons_out = [], []
+        step0, event0, value0 = 0, 0, 0
+        while True:
+            spike_step = np.empty(capacity, dtype=np.int64)
+            spike_neuron = np.empty(capacity, dtype=np.int32)
+            count = _lib.nh_izh_run(
+                *self._head, n_steps - step0,
+                _ptr(ev_step[event0:] - step0, "int64_t"), _ptr(ev_first[event0:], "int32_t"),
+                _ptr(ev_count[event0:], "int32_t"), _ptr(ev_values[value0:], "float"),
+                len(ev_step) - event0, _ptr(spike_step, "int64_t"),
+                _ptr(spike_neuron, "int32_t"), capacity, *self._tail,
+            )  # fmt: skip
+            steps_out.append(spike_step[:count] + step0)
+            neurons_out.append(spike_neuron[:count])
+            used = int(self._done[1])
+            value0 += int(ev_count[event0 : event0 + used].sum())
+            event0 += used
+            step0 += int(self._done[0])
+            if step0 >= n_steps:
+                break
+        if len(steps_out) == 1:
+            return steps_out[0], neurons_out[0]
+        return np.concatenate(steps_out), np.concatenate(neurons_out)
+
+
 def run_events(pop, dt_ms, n_steps, ev_step, ev_first, ev_count, ev_values):
     """Advance `pop` (in place) by n_steps steps with held currents changed by events (see
     csrc/receptors.c). Returns (spike_step, spike_neuron) as int64 / int32 arrays."""
-    ev_step = np.ascontiguousarray(ev_step, dtype=np.int64)
-    ev_first = np.ascontiguousarray(ev_first, dtype=np.int32)
-    ev_count = np.ascontiguousarray(ev_count, dtype=np.int32)
-    ev_values = np.ascontiguousarray(ev_values, dtype=np.float32)
-    n = pop.n_padded
-    capacity = max(4 * n, min(n_steps * n, 1 << 20))
-    masks = np.empty(n // _LANES, dtype=np.uint8)
-    drive = np.empty(n, dtype=np.float32)
-    h, hk004, k1, decay, gain = step_constants(dt_ms, pop.padded("a"), pop.padded("b"))
-    state = [_ptr(pop.padded(name), "float") for name in ("v", "u", "current")]
-    params = [_ptr(decay, "float"), _ptr(gain, "float")]
-    params += [_ptr(pop.padded(k), "float") for k in ("c", "d", "v_peak")]
-    params += [float(h), float(hk004), float(k1)]
-    steps_out, neurons_out = [], []
-    done_steps = np.zeros(1, dtype=np.int64)
-    done_events = np.zeros(1, dtype=np.int64)
-    step0, event0, value0 = 0, 0, 0
-    while True:
-        spike_step = np.empty(capacity, dtype=np.int64)
-        spike_neuron = np.empty(capacity, dtype=np.int32)
-        count = _lib.nh_izh_run(
-            n, *state, *params, n_steps - step0,
-            _ptr(ev_step[event0:] - step0, "int64_t"), _ptr(ev_first[event0:], "int32_t"),
-            _ptr(ev_count[event0:], "int32_t"), _ptr(ev_values[value0:], "float"),
-            len(ev_step) - event0, _ptr(spike_step, "int64_t"), _ptr(spike_neuron, "int32_t"),
-            capacity, _ptr(done_steps, "int64_t"), _ptr(done_events, "int64_t"),
-            _ptr(masks, "uint8_t"), _ptr(drive, "float"),
-        )  # fmt: skip
-        steps_out.append(spike_step[:count] + step0)
-        neurons_out.append(spike_neuron[:count])
-        used = int(done_events[0])
-        value0 += int(ev_count[event0 : event0 + used].sum())
-        event0 += used
-        step0 += int(done_steps[0])
-        if step0 >= n_steps:
-            break
-    return np.concatenate(steps_out), np.concatenate(neurons_out)
+    return Kernel(pop, dt_ms).run(
+        n_steps, np.ascontiguousarray(ev_step, dtype=np.int64),
+        np.ascontiguousarray(ev_first, dtype=np.int32),
+        np.ascontiguousarray(ev_count, dtype=np.int32),
+        np.ascontiguousarray(ev_values, dtype=np.float32),
+    )  # fmt: skip
 
 
 def simulate(currents, params, dt_ms=1.0, population=None):

@@ -97,7 +97,7 @@ class LiveRunner:
         self.on_event = on_event or (lambda kind, info: None)
         self.clock = clock
         self.early_confidence = early_confidence
-        self.encoder = HandEncoder(self.layout, threads=1)
+        self.encoder = HandEncoder(self.layout)
         self.binner = Binner(self.live.channels, self.live.bin_ms)
         self.binner.register(HOST, self.layout.neuron_names())
         # model inputs that neither this hand's encoders nor the ESP32's afferents provide

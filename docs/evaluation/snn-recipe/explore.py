@@ -236,7 +236,7 @@ def current_inputs(X, channels, folder, bin_ms):
     dataset = open_dataset(folder)
     if len(dataset) != len(X):
         raise SystemExit("currents: the folder and the tensor hold different trials")
-    encoder = HandEncoder(threads=1)
+    encoder = HandEncoder()
     names = encoder.layout.neuron_names()
     rows = {name: k for k, name in enumerate(channels)}
     steps = X.shape[2] * int(bin_ms)
