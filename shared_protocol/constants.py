@@ -6,11 +6,11 @@ prose version of this file.
 """
 
 try:
-    from micropython import const
-except ImportError:  # CPython
+    from micropython import const  # literal: MicroPython's compiler folds const() by it
+except ImportError:  # CPython: the stand-in of compat.py, the one shim
+    from .compat import micropython
 
-    def const(value):
-        return value
+    const = micropython.const
 
 
 PROTOCOL_VERSION = const(1)  # major: frames of another major version are rejected
