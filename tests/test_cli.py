@@ -173,10 +173,11 @@ def test_flash_without_a_port_is_one_clear_line(capsys):
 
 
 @pytest.mark.parametrize("argv", [["receive", "--help"], ["dataset", "info", "--help"],
-                                  ["flash", "--help"], ["hil", "--help"]])  # fmt: skip
+                                  ["flash", "--help"], ["hil", "--help"], ["--help"], [],
+                                  ["no-such-command"]])  # fmt: skip
 def test_commands_that_need_no_network_start_without_torch(argv):
-    """Only the command being run is imported: the device, HIL and dataset commands start
-    in a fraction of a second, without torch or scikit-learn."""
+    """Only the command being run is imported: the device, HIL and dataset commands, and
+    the list of commands, start in a fraction of a second, without torch or scikit-learn."""
     code = (
         "import sys\nfrom neurohand.cli import main\ntry:\n    main(%r)\nexcept SystemExit:\n"
         "    pass\nprint(sorted(m for m in ('torch', 'sklearn') if m in sys.modules))" % argv

@@ -2,7 +2,8 @@
 
 Only the module of the command being run is imported (with what it needs: torch for
 training, not for `neurohand receive`), so a command starts in the time its own imports
-take; `neurohand --help`, or a name that is no command, builds the whole parser.
+take; `neurohand --help`, or a name that is no command, lists the commands from COMMANDS
+without importing any of them.
 """
 
 import argparse
@@ -15,13 +16,32 @@ from .. import __version__
 from ..atomicfile import WriteError
 from .common import CliError
 
-# command name -> its module, in the order of the help
+# command name -> (its module, its line in the help), in the order of the help
 COMMANDS = {
-    "receive": "receive", "decode": "decode", "hil": "hil", "flash": "flash", "bench": "bench",
-    "simulate": "simulate", "dataset": "dataset", "import": "import_cmd", "plot": "plot",
-    "material": "material", "encode": "encode", "train": "train", "evaluate": "evaluate",
-    "test": "score", "export": "export", "run": "run", "demo": "demo", "record": "record",
-}  # fmt: skip
+    "receive": ("receive", "receive the hand's spikes from a serial port and report once a second"),
+    "decode": ("decode", "decode a captured serial byte log"),
+    "hil": ("hil", "run the firmware in the MicroPython unix port against the simulated hand"),
+    "flash": ("flash", "compile the firmware with mpy-cross and deploy it with mpremote"),
+    "bench": ("bench", "run a benchmark"),
+    "simulate": ("simulate", "simulate a dataset of the hand (grasps of the 14 objects, or materials)"),
+    "dataset": ("dataset", "inspect or validate a dataset folder"),
+    "import": ("import_cmd", "convert another lab's recordings into a dataset (iCub grasps, ...)"),
+    "plot": ("plot", "figures of a dataset's trials"),
+    "material": ("material", "classify materials from the palm's temperatures (thermoreceptor + differentiator)"),
+    "encode": ("encode", "encode a dataset into a spike tensor"),
+    "train": ("train", "train a classifier on a dataset"),
+    "evaluate": ("evaluate", "the paper's Tables I and II, repeated splits"),
+    "test": ("score", "score a trained model on other data"),
+    "export": ("export", "export a spiking model to NIR"),
+    "run": ("run", "run the hand live (or the simulated hand) with a model"),
+    "demo": ("demo", "the simulated hand end to end: simulate, train, classify live"),
+    "record": ("record", "record labelled grasps into a dataset"),
+}
+
+
+def summary(name):
+    """The command's line in `neurohand --help`."""
+    return COMMANDS[name][1]
 
 
 def build_parser(commands=COMMANDS):
@@ -32,8 +52,12 @@ def build_parser(commands=COMMANDS):
     )
     parser.add_argument("--version", action="version", version="neurohand " + __version__)
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for name in commands:
-        importlib.import_module("." + COMMANDS[name], __name__).register(subparsers)
+    if len(commands) == 1:
+        (name,) = commands
+        importlib.import_module("." + COMMANDS[name][0], __name__).register(subparsers)
+    else:  # the list of commands: their names and lines, without importing their modules
+        for name in commands:
+            subparsers.add_parser(name, help=summary(name), add_help=False)
     return parser
 
 

@@ -1,13 +1,14 @@
 """neurohand bench ...: benchmarks that report ratios measured side by side in one run."""
 
 from ..bench import encoders, evaluation, firmware, live, protocol, snn
+from . import summary
 from .common import CliError, print_json
 
 BENCHMARKS = (protocol, firmware, encoders, snn, live, evaluation)
 
 
 def register(subparsers):
-    p = subparsers.add_parser("bench", help="run a benchmark", description=__doc__)
+    p = subparsers.add_parser("bench", help=summary("bench"), description=__doc__)
     sub = p.add_subparsers(dest="benchmark", metavar="BENCHMARK", required=True)
     for module in BENCHMARKS:
         b = sub.add_parser(module.NAME, help=module.HELP, description=module.__doc__)

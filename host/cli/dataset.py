@@ -17,13 +17,14 @@ from tqdm import tqdm
 from ..atomicfile import copy_file
 from ..dataset import DatasetError, open_dataset
 from ..dataset.manifest import MANIFEST, write_manifest
+from . import summary
 from .common import CliError, cannot_write, print_json
 
 
 def register(subparsers):
     p = subparsers.add_parser(
         "dataset",
-        help="inspect or validate a dataset folder",
+        help=summary("dataset"),
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )

@@ -3,13 +3,14 @@
 from pathlib import Path
 
 from ..link.spikelog import read_log
+from . import summary
 from .common import CliError, cannot_write, print_json
 
 
 def register(subparsers):
     p = subparsers.add_parser(
         "decode",
-        help="decode a captured serial byte log",
+        help=summary("decode"),
         description="Decode a raw byte log of the device's serial stream. Damage in the log "
         "(bit errors, lost bytes, garbage) is counted, not an error.",
     )

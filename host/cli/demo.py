@@ -34,6 +34,7 @@ from ..training import modelfile
 from ..training.calibration import expected_calibration_error
 from ..training.data import Source
 from ..training.estimator import DEFAULT_EPOCHS, Classifier
+from . import summary
 from .common import CliError
 from .run import Printer, add_policy_argument, check_policy, decided, run_live, sim_truth
 
@@ -42,8 +43,7 @@ BIN_MS = 40.0
 
 
 def register(subparsers):
-    p = subparsers.add_parser("demo", help="the simulated hand end to end: simulate, train, "
-                              "classify live", description=__doc__)  # fmt: skip
+    p = subparsers.add_parser("demo", help=summary("demo"), description=__doc__)  # fmt: skip
     p.add_argument(
         "--out",
         default="neurohand-demo",

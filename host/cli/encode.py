@@ -7,11 +7,12 @@ from tqdm import tqdm
 from ..dataset import DatasetError, open_dataset
 from ..dataset.spikes import describe, save_spikes
 from ..encoders.batch import encode_dataset
+from . import summary
 from .common import CliError, cannot_write, check_bin_ms, output_path, print_json
 
 
 def register(subparsers):
-    p = subparsers.add_parser("encode", help="encode a dataset into a spike tensor",
+    p = subparsers.add_parser("encode", help=summary("encode"),
                               description=__doc__)  # fmt: skip
     p.add_argument("--data", required=True, metavar="DIR", help="a dataset folder")
     p.add_argument("--out", required=True, metavar="SPIKES.npz")

@@ -21,6 +21,7 @@ from ..training.evaluate import evaluate
 from ..training.networks import MODEL_KINDS
 from ..training.report import write_report
 from ..training.runstore import RunStore, StoreError, data_hash
+from . import summary
 from .common import CliError, LazyBar, cannot_write, output_path
 from .train import (
     add_training_arguments,
@@ -43,7 +44,7 @@ def _list(choices):
 
 
 def register(subparsers):
-    p = subparsers.add_parser("evaluate", help="the paper's Tables I and II, repeated splits",
+    p = subparsers.add_parser("evaluate", help=summary("evaluate"),
                               description=__doc__)  # fmt: skip
     add_training_arguments(p)
     p.add_argument(

@@ -3,11 +3,12 @@ nodes; see neurohand.snn.nir_export for the time-step convention and the delays)
 
 from ..snn.nir_export import SNNTORCH_DT, export_nir
 from ..training import modelfile
+from . import summary
 from .common import CliError, cannot_write, output_path
 
 
 def register(subparsers):
-    p = subparsers.add_parser("export", help="export a spiking model to NIR", description=__doc__)
+    p = subparsers.add_parser("export", help=summary("export"), description=__doc__)
     p.add_argument("model", metavar="MODEL", help="a model file from neurohand train")
     p.add_argument("--nir", required=True, metavar="OUT", help="the NIR file to write")
     p.add_argument(

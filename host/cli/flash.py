@@ -5,13 +5,14 @@ import tempfile
 from pathlib import Path
 
 from ..board.firmware_bundle import build_bundle, deploy_command
+from . import summary
 from .common import CliError
 
 
 def register(subparsers):
     p = subparsers.add_parser(
         "flash",
-        help="compile the firmware with mpy-cross and deploy it with mpremote",
+        help=summary("flash"),
         description="Compile firmware/ and shared_protocol/ for the ESP32 (mpy-cross, native "
         "code for Xtensa), copy them to the board with mpremote, and reset it. MicroPython "
         "itself must be on the board already (see the README: esptool).",

@@ -4,13 +4,14 @@ import sys
 
 from hil_sim.run import run_hil
 
+from . import summary
 from .common import CliError, check_positive, print_json
 
 
 def register(subparsers):
     p = subparsers.add_parser(
         "hil",
-        help="run the firmware in the MicroPython unix port against the simulated hand",
+        help=summary("hil"),
         description="Hardware in the loop without hardware: the unmodified firmware runs in "
         "the MicroPython unix port (or CPython) on simulated I2C chips, its UART a pseudo-"
         "terminal to the host receiver, with faults injected; prints the scorecard.",

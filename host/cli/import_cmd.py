@@ -10,13 +10,14 @@ import importlib
 
 from ..dataset import DatasetError
 from ..importers import FORMATS
+from . import summary
 from .common import CliError, cannot_write
 
 
 def register(subparsers):
     p = subparsers.add_parser(
         "import",
-        help="convert another lab's recordings into a dataset (iCub grasps, ...)",
+        help=summary("import"),
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )

@@ -7,13 +7,14 @@ from tqdm import tqdm
 from ..atomicfile import writing
 from ..dataset import DatasetError, open_dataset
 from ..training import material
+from . import summary
 from .common import CliError, cannot_write, output_path, print_json
 
 
 def register(subparsers):
     p = subparsers.add_parser(
         "material",
-        help="classify materials from the palm's temperatures (thermoreceptor + differentiator)",
+        help=summary("material"),
         description=__doc__,
     )
     p.add_argument("--data", required=True, metavar="DIR", help="a dataset with material labels")

@@ -1,11 +1,12 @@
 """neurohand plot trial FILE --out fig.png: the signals and spikes of one trial."""
 
 from ..dataset import DatasetError, read_trial
+from . import summary
 from .common import CliError, cannot_write
 
 
 def register(subparsers):
-    p = subparsers.add_parser("plot", help="figures of a dataset's trials", description=__doc__)
+    p = subparsers.add_parser("plot", help=summary("plot"), description=__doc__)
     sub = p.add_subparsers(dest="figure", metavar="FIGURE", required=True)
     t = sub.add_parser("trial", help="fingertip force, stretch, skin, and the spike raster")
     t.add_argument("file", help="a trial file of a dataset (trial-00001.npz)")

@@ -10,13 +10,14 @@ import serial
 from shared_protocol.constants import AFFERENT_NAMES
 
 from ..link.receiver import DEFAULT_BAUD, Receiver
+from . import summary
 from .common import CliError
 
 
 def register(subparsers):
     p = subparsers.add_parser(
         "receive",
-        help="receive the hand's spikes from a serial port and report once a second",
+        help=summary("receive"),
         description="Handshake with the device, then print a line per second: spike rates per "
         "afferent type, frame and loss counters, device status and clock alignment. Survives "
         "device resets and unplugging. Ctrl-C ends with a summary.",

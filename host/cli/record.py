@@ -12,12 +12,13 @@ from ..dataset import DatasetError
 from ..layout import FINGERTIP_RATE_HZ
 from ..live.recorder import Recorder, check_output, load_board_calibration, parse_label
 from ..sensors.optoforce import SPEED_333_HZ, rate_hz
+from . import summary
 from .common import CliError, cannot_write, check_positive
 from .run import Printer, add_source_arguments, check_sources, run_live
 
 
 def register(subparsers):
-    p = subparsers.add_parser("record", help="record labelled grasps into a dataset",
+    p = subparsers.add_parser("record", help=summary("record"),
                               description=__doc__)  # fmt: skip
     add_source_arguments(p)
     p.add_argument("--out", required=True, metavar="DIR", help="the dataset folder")

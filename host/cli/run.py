@@ -15,11 +15,12 @@ from ..live.runner import LiveRunner
 from ..live.segmenter import Segmenter, SegmenterParams
 from ..live.sources import open_sources
 from ..training import modelfile
+from . import summary
 from .common import CliError, check_positive
 
 
 def register(subparsers):
-    p = subparsers.add_parser("run", help="run the hand live (or the simulated hand) with a model",
+    p = subparsers.add_parser("run", help=summary("run"),
                               description=__doc__)  # fmt: skip
     add_source_arguments(p)
     p.add_argument("--model", required=True, metavar="MODEL", help="a spiking model file")

@@ -12,11 +12,12 @@ from ..training import modelfile
 from ..training.data import Source
 from ..training.report import plot_confusion
 from ..training.scoring import ScoringError, score
+from . import summary
 from .common import CliError, output_path, print_json
 
 
 def register(subparsers):
-    p = subparsers.add_parser("test", help="score a trained model on other data",
+    p = subparsers.add_parser("test", help=summary("test"),
                               description=__doc__)  # fmt: skip
     p.add_argument("--model", required=True, metavar="MODEL", help="a model file")
     p.add_argument("--data", required=True, metavar="DATA",

@@ -2,6 +2,7 @@
 
 import importlib
 
+from . import summary
 from .common import CliError, cannot_write
 
 # name -> module with HELP, add_arguments(parser) and simulate(args) -> manifest
@@ -11,7 +12,7 @@ GENERATORS = {"grasp": "hil_sim.grasp", "material": "hil_sim.material"}
 def register(subparsers):
     p = subparsers.add_parser(
         "simulate",
-        help="simulate a dataset of the hand (grasps of the 14 objects, or materials)",
+        help=summary("simulate"),
         description=__doc__,
     )
     sub = p.add_subparsers(dest="world", metavar="WORLD", required=True)

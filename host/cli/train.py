@@ -17,6 +17,7 @@ from ..training.estimator import (
     Classifier,
 )
 from ..training.networks import LAVA_DL_SETTINGS, MODEL_KINDS
+from . import summary
 from .common import CliError, LazyBar, check_bin_ms, check_positive, output_path, print_json
 
 
@@ -108,7 +109,7 @@ def open_source(args, progress, bar=None):
 
 
 def register(subparsers):
-    p = subparsers.add_parser("train", help="train a classifier on a dataset",
+    p = subparsers.add_parser("train", help=summary("train"),
                               description=__doc__)  # fmt: skip
     add_training_arguments(p)
     p.add_argument("--model", choices=MODEL_KINDS, default="snn")
