@@ -47,6 +47,8 @@ from neurohand.layout import (
 
 from .generate import generate
 from .objects import FINGERS, OBJECT_TABLE, pose_geometry
+from .send_on_delta import SendOnDelta
+from .skin import Thresholds
 
 HELP = "the paper's grasp dataset: 14 objects x 3 poses, simulated"
 GENERATOR_VERSION = "grasp-1"
@@ -64,8 +66,10 @@ OFFSET_DRIFT_N = 0.02  # per sqrt(s)
 CELL_POSITIONS_MM = np.array(
     [[0, 0]] + [[25 * np.cos(a), 25 * np.sin(a)] for a in np.arange(6) * np.pi / 3]
 )
-SEND_ON_DELTA = (0.02, 0.05, 0.1)  # N, g, C
+_THRESHOLDS = Thresholds()  # the emulated cells' (skin.py)
+SEND_ON_DELTA = (_THRESHOLDS.force_n, _THRESHOLDS.accel_g, _THRESHOLDS.temp_c)  # N, g, C
 HEARTBEAT_S = 0.1
+_SKIN_RULE = SendOnDelta(np.repeat(SEND_ON_DELTA, (3, 3, 2)), HEARTBEAT_S)
 
 
 def add_arguments(parser):
@@ -244,22 +248,10 @@ def _skin_samples(t, timeline, obj, geometry, spec, pose, rng, c):
     return out  # forces clipped at 0: the cells report unsigned counts
 
 
-def send_on_delta(values, times, thresholds=SEND_ON_DELTA, heartbeat_s=HEARTBEAT_S):
-    """Indices of the samples a cell sends: when a force, acceleration or temperature moved
-    more than its threshold since the last packet, or heartbeat_s has passed."""
-    limit = np.repeat(thresholds, (3, 3, 2)).tolist()
-    rows = values.tolist()
-    times = times.tolist()
-    sent = [0]
-    last, last_t = rows[0], times[0]
-    for n in range(1, len(times)):
-        row = rows[n]
-        if times[n] - last_t >= heartbeat_s or any(
-            abs(a - b) > m for a, b, m in zip(row, last, limit)
-        ):
-            sent.append(n)
-            last, last_t = row, times[n]
-    return np.array(sent)
+def send_on_delta(values, times):
+    """Indices of the samples a cell sends (send_on_delta.py's rule on the physical values
+    and float seconds, without slack)."""
+    return _SKIN_RULE.indices(times, values)
 
 
 def make_trial(spec):

@@ -55,7 +55,8 @@ from neurohand.sensors.skin import (
 
 from . import thermal
 from .generate import generate
-from .skin import Thresholds
+from .send_on_delta import SendOnDelta
+from .skin import Thresholds, thresholds_in_counts
 
 HELP = "the palm pressed on wood, iron, PVC and LDPE samples on a 50 C hot plate"
 SOURCE = "hil_sim.material"
@@ -76,11 +77,8 @@ TEMP_NOISE_C = 0.02
 
 CHANNELS = ["force0", "force1", "force2", "acc0", "acc1", "acc2", "temp0", "temp1"]
 UNITS = ["N"] * 3 + ["g"] * 3 + ["C"] * 2
-_DELTA = np.array(
-    [THRESHOLDS.force_n * DEFAULT_FORCE_COUNTS_PER_N] * 3
-    + [THRESHOLDS.accel_g / ACCEL_G_PER_COUNT] * 3
-    + [THRESHOLDS.temp_c / TEMP_C_PER_COUNT] * 2
-)  # the thresholds in counts
+_DELTA = thresholds_in_counts(THRESHOLDS, DEFAULT_FORCE_COUNTS_PER_N)
+_RULE = SendOnDelta(_DELTA, HEARTBEAT_TICKS)  # on the cell's sample ticks
 
 
 def cell_positions_mm(n=N_CELLS):
@@ -197,22 +195,9 @@ def plate(c, t):
 
 
 def send_on_delta(counts):
-    """Indices of the ticks a cell sends at, given its counts (ticks, 8): the first, then
-    whenever a count moved by more than its threshold since the last packet, and at the
-    latest HEARTBEAT_TICKS after it."""
-    sent = [0]
-    j, n = 0, len(counts)
-    while j + 1 < n:
-        window = counts[j + 1 : j + 1 + HEARTBEAT_TICKS]
-        moved = np.any(np.abs(window - counts[j]) > _DELTA, axis=1)
-        if moved.any():
-            j += 1 + int(np.argmax(moved))
-        elif len(window) == HEARTBEAT_TICKS:
-            j += HEARTBEAT_TICKS
-        else:
-            break
-        sent.append(j)
-    return np.array(sent, dtype=np.int64)
+    """Indices of the ticks a cell sends at, given its counts (ticks, 8): send_on_delta.py's
+    rule on the sample ticks, at the latest HEARTBEAT_TICKS after the last packet."""
+    return _RULE.indices(np.arange(len(counts)), counts)
 
 
 def make_trial(spec):

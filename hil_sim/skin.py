@@ -41,6 +41,7 @@ from neurohand.sensors.skin import (
 
 from .emulator import Emulator
 from .optoforce import DevicePty
+from .send_on_delta import SendOnDelta
 
 FAULTS = ("bad_crc", "truncated", "bad_header", "bad_cell")
 TRANSPORTS = ("pty", "udp")
@@ -62,21 +63,31 @@ class SentPacket:
     fault: str | None  # the fault it went out with, None if intact
 
 
+def thresholds_in_counts(thresholds, counts_per_n):
+    """The send-on-delta thresholds of a cell, in its packet's counts: (8,) forces,
+    accelerations, temperatures; counts_per_n a scalar or one per force sensor."""
+    force = np.broadcast_to(thresholds.force_n * np.asarray(counts_per_n, float), SKIN_FORCES)
+    return np.concatenate(
+        [
+            force,
+            np.full(SKIN_ACCELERATIONS, thresholds.accel_g / ACCEL_G_PER_COUNT),
+            np.full(SKIN_TEMPERATURES, thresholds.temp_c / TEMP_C_PER_COUNT),
+        ]
+    )
+
+
+HEARTBEAT_SLACK_S = 1e-9  # the device clock is a float sum of periods: its rounding
+
+
 class _Cell:
-    def __init__(self, cell_id, source, counts_per_n, thresholds):
+    def __init__(self, cell_id, source, counts_per_n, thresholds, heartbeat_s):
         self.cell_id = cell_id
         self.source = source
         self.counts_per_n = counts_per_n
-        self.delta = np.concatenate(  # the thresholds in counts
-            [
-                thresholds.force_n * counts_per_n,
-                np.full(SKIN_ACCELERATIONS, thresholds.accel_g / ACCEL_G_PER_COUNT),
-                np.full(SKIN_TEMPERATURES, thresholds.temp_c / TEMP_C_PER_COUNT),
-            ]
+        self.rule = SendOnDelta(
+            thresholds_in_counts(thresholds, counts_per_n), heartbeat_s, HEARTBEAT_SLACK_S
         )
         self.seq = 0
-        self.last_counts = None  # counts of the last packet sent
-        self.last_t = None
 
     def counts(self, t):
         """The source at t as the packet's counts: forces, accelerations, temperatures."""
@@ -115,9 +126,12 @@ class EmulatedSkin(Emulator):
         if bad:
             raise ValueError("skin cell ids must be 0..%d, not %r" % (MAX_CELL_ID, bad))
         scale = scale_array(force_counts_per_n, len(sources), SKIN_FORCES, "force_counts_per_n")
-        self.cells = [_Cell(c, s, scale[k], thresholds) for k, (c, s) in enumerate(sources.items())]
         self.thresholds = thresholds
         self.heartbeat_s = heartbeat_ms * 1e-3
+        self.cells = [
+            _Cell(c, s, scale[k], thresholds, self.heartbeat_s)
+            for k, (c, s) in enumerate(sources.items())
+        ]
         self.period_s = 1.0 / rate_hz
         self.bad_cell_id = bad_cell_id
         super().__init__(clock, history)
@@ -141,11 +155,6 @@ class EmulatedSkin(Emulator):
 
     # --- the cells -----------------------------------------------------------------------
 
-    def _due(self, cell, counts, t):
-        if cell.last_counts is None or t - cell.last_t >= self.heartbeat_s - 1e-9:
-            return True
-        return bool(np.any(np.abs(counts - cell.last_counts) > cell.delta))
-
     def tick(self, t):
         """The messages (bytes) sent at device time t, faults applied: first a stray packet
         for each pending "bad_cell", then one packet per cell that is due."""
@@ -158,14 +167,14 @@ class EmulatedSkin(Emulator):
         f, a = SKIN_FORCES, SKIN_FORCES + SKIN_ACCELERATIONS
         for cell in self.cells:
             counts = cell.counts(t)
-            if not self._due(cell, counts, t):
+            if not cell.rule.due(t, counts):
                 continue
             packet = SkinPacket(
                 cell.cell_id, cell.seq, stamp, tuple(counts[:f].tolist()),
                 tuple(counts[f:a].tolist()), tuple(counts[a:].tolist()),
             )  # fmt: skip
             cell.seq = (cell.seq + 1) & 0xFF
-            cell.last_counts, cell.last_t = counts, t
+            cell.rule.sent(t, counts)
             with self._lock:
                 fault = self._faults.popleft() if self._faults else None
             out.append(self._message(packet, t, fault))

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from hil_sim import material, thermal
+from hil_sim.send_on_delta import SendOnDelta
 from neurohand.dataset import open_dataset
 from neurohand.dataset.labels import MATERIALS
 from neurohand.layout import SKIN_CELL_IDS
@@ -142,6 +143,30 @@ def test_send_on_delta_rule():
     counts[90:, 6] = 21  # 11 counts since the heartbeat at 85 is
     sent = material.send_on_delta(counts)
     assert list(sent) == [0, 10, 35, 60, 85, 90]
+
+
+@pytest.mark.parametrize("slack", [0.0, 1e-9])
+def test_send_on_delta_online_and_over_a_recording_send_the_same_samples(slack):
+    """The emulated cells decide a sample at a time (due, sent), the simulated worlds over a
+    whole recording (indices): one rule, the same samples, on a float clock whose periods
+    add up to a hair under the heartbeat (where the slack matters)."""
+    rng = np.random.default_rng(4)
+    t = 0.0013 + np.cumsum(np.full(3000, 0.004))
+    values = np.cumsum(rng.normal(0, 0.01, (3000, 8)), axis=0)
+    values[1000:2000] = values[1000]  # still: only the heartbeat sends
+    rule = SendOnDelta(np.full(8, 0.05), 0.1, slack)
+    online = []
+    for n in range(len(t)):
+        if rule.due(t[n], values[n]):
+            rule.sent(t[n], values[n])
+            online.append(n)
+    offline = SendOnDelta(np.full(8, 0.05), 0.1, slack).indices(t, values)
+    assert online == offline.tolist()
+    still = np.diff(offline[(offline > 1000) & (offline < 2000)])
+    if slack:
+        assert set(still.tolist()) == {25}
+    else:  # the clock's rounding puts 25 periods under 0.1 s: the heartbeat a sample late
+        assert 26 in set(still.tolist()) and set(still.tolist()) <= {25, 26}
 
 
 @pytest.fixture(scope="module")
