@@ -174,7 +174,8 @@ def test_flash_without_a_port_is_one_clear_line(capsys):
 
 @pytest.mark.parametrize("argv", [["receive", "--help"], ["dataset", "info", "--help"],
                                   ["flash", "--help"], ["hil", "--help"], ["--help"], [],
-                                  ["no-such-command"]])  # fmt: skip
+                                  ["no-such-command"], ["bench", "--help"],
+                                  ["bench", "protocol", "--help"]])  # fmt: skip
 def test_commands_that_need_no_network_start_without_torch(argv):
     """Only the command being run is imported: the device, HIL and dataset commands, and
     the list of commands, start in a fraction of a second, without torch or scikit-learn."""

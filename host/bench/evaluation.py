@@ -17,13 +17,7 @@ process with torch's threads as they are (every CPU: what `neurohand evaluate` d
 
 import time
 
-import torch
-
-from ..training import engines
-from ..training.data import DEFAULT_BIN_MS, TASKS, Source
-from ..training.evaluate import evaluate, plan
-from ..training.networks import MODEL_KINDS
-from ..training.runs import comparable
+from ..training.names import DEFAULT_BIN_MS, MODEL_KINDS, TASKS
 
 NAME = "evaluate"
 HELP = "an evaluation serially and with worker processes, side by side"
@@ -41,6 +35,14 @@ def add_arguments(parser):
 
 
 def run(args):
+    # here, not at the top: `neurohand bench` and its other benchmarks start without torch
+    import torch
+
+    from ..training import engines
+    from ..training.data import Source
+    from ..training.evaluate import evaluate, plan
+    from ..training.runs import comparable
+
     models, tasks = args.models.split(","), args.tasks.split(",")
     if set(models) - set(MODEL_KINDS) or set(tasks) - set(TASKS):
         raise ValueError("--models from %s, --tasks from %s" % (MODEL_KINDS, tuple(TASKS)))

@@ -20,15 +20,12 @@ encoder each get one thread.
 import time
 
 import numpy as np
-import torch
 
 from ..encoders.hand import HandEncoder
 from ..encoders.trial import input_neurons
 from ..layout import Layout, select
 from ..live.binner import Binner
-from ..live.decision import LiveClassifier
 from ..live.segmenter import Segmenter
-from ..snn import SpikingClassifier
 from .encoders import chunk_streams, grasp_streams
 
 NAME = "live"
@@ -50,6 +47,8 @@ class _Network:
 
 
 def run(args):
+    import torch  # here: `neurohand bench` and its other benchmarks start without it
+
     if not (args.seconds > 0 and args.chunk_ms > 0 and args.bin_ms > 0):
         raise ValueError("--seconds, --chunk-ms and --bin-ms must be > 0")
     if args.seconds * 1000 < args.bin_ms:
@@ -63,6 +62,11 @@ def run(args):
 
 
 def _run(args):
+    import torch
+
+    from ..live.decision import LiveClassifier
+    from ..snn import SpikingClassifier
+
     layout = Layout()
     streams = grasp_streams(args.seconds, args.seed, layout)
     rng = np.random.default_rng(args.seed)

@@ -19,10 +19,6 @@ products are included and dominate the fused kernel's time.
 import statistics
 import time
 
-import torch
-
-from ..snn import PAPER, SpikeRate, SpikingClassifier
-
 NAME = "snn"
 HELP = "SNN training throughput: fused C kernel vs torch loop vs snnTorch"
 
@@ -40,6 +36,10 @@ def add_arguments(parser):
 
 
 def _snntorch_network(n_inputs, n_classes):
+    import torch
+
+    from ..snn import PAPER
+
     try:
         import snntorch
     except ImportError:
@@ -84,6 +84,10 @@ def _step(forward, parameters, x, y, loss):
 
 
 def run(args):
+    import torch  # here: `neurohand bench` and its other benchmarks start without it
+
+    from ..snn import SpikeRate, SpikingClassifier
+
     for name in ("batch", "steps", "inputs", "classes", "repeats"):
         if getattr(args, name) < 1:
             raise ValueError("--%s must be >= 1" % name)

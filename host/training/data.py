@@ -35,9 +35,7 @@ from ..dataset.spikes import load_spikes
 from ..encoders import by_kind
 from ..encoders.batch import encode_dataset
 from ..encoders.trial import is_this_hand
-
-TASKS = {"object": "object", "object-pose": "object_pose"}
-DEFAULT_BIN_MS = 40.0  # the SNN's time step on a dataset folder (the paper's network)
+from .names import DEFAULT_BIN_MS, TASKS  # noqa: F401 - re-exported
 
 
 @dataclass

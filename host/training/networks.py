@@ -18,8 +18,7 @@ import torch.nn.functional as F
 
 from ..baselines.models import LSTMClassifier, TransformerClassifier
 from ..snn import GAIN_RULES, CubaParams, SpikeRate, SpikingClassifier
-
-MODEL_KINDS = ("snn", "lstm", "transformer")
+from .names import MODEL_KINDS  # noqa: F401 - re-exported
 
 # Defaults of each kind's settings (constructor keywords besides n_inputs and n_classes).
 # The baselines average windows of 16 raw steps (350 Hz -> 21.9 Hz) before the network: on
