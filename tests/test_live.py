@@ -302,6 +302,7 @@ def test_record_keeps_a_loadable_dataset_when_killed(tmp_path):
         proc.send_signal(signal.SIGKILL)
         proc.wait()
     dataset = open_dataset(out)
+    assert len(dataset) >= 1  # it was killed after a complete trial, during the next
     # exactly the complete trials are listed: each file once, no partial or temporary file
     listed = sorted(e["file"] for e in dataset.entries)
     assert listed == sorted(p.name for p in out.glob("trial-*.npz"))

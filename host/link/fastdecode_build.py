@@ -6,6 +6,7 @@ generated from shared_protocol/constants.py, so the C code never spells a protoc
 
 import importlib.util
 import struct
+import sys
 from pathlib import Path
 
 from cffi import FFI
@@ -57,10 +58,15 @@ int64_t nh_decode_log(const uint8_t *data, int64_t n, int32_t *session, int32_t 
 
 
 def _load_constants():
-    spec = importlib.util.spec_from_file_location("_nh_protocol_constants", _CONSTANTS)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    """shared_protocol/constants.py of this checkout, run as a module of its package (it takes
+    const from compat.py there), under a private name: the build needs no installed copy."""
+    package = _CONSTANTS.parent
+    spec = importlib.util.spec_from_file_location(
+        "_nh_protocol", package / "__init__.py", submodule_search_locations=[str(package)]
+    )
+    sys.modules["_nh_protocol"] = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(sys.modules["_nh_protocol"])
+    return importlib.import_module("_nh_protocol.constants")
 
 
 def generated_header():
