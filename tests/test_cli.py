@@ -94,6 +94,7 @@ def test_wrong_flag_is_a_usage_error(capsys):
     assert "usage" in capsys.readouterr().err
 
 
+@pytest.mark.slow  # runs the benchmark, and the unix port
 def test_bench_protocol_json(capsys):
     assert main(["bench", "protocol", "--json", "--duration", "3"]) == 0
     result = json.loads(capsys.readouterr().out)
@@ -120,6 +121,7 @@ def test_bench_encoders_json(capsys):
     assert set(result["realtime_factor_by_chunk_ms"]) == {"20", "100", "1000"}
 
 
+@pytest.mark.slow  # runs the benchmark in the unix port
 def test_bench_firmware_json(capsys):
     assert main(["bench", "firmware", "--json", "--samples", "2000", "--no-count"]) == 0
     result = json.loads(capsys.readouterr().out)

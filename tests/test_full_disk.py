@@ -89,6 +89,7 @@ def test_a_full_disk_keeps_the_dataset_it_adds_to(grasps, tmp_path):
     assert len(open_dataset(grasps)) == 24  # the source is untouched
 
 
+@pytest.mark.slow  # a real-time capture
 def test_a_capture_to_a_full_disk_says_so_and_stops(tmp_path):
     """`receive --record /dev/full`: the first write fails with ENOSPC; the capture stops
     with one line naming the log, after its summary of what it received."""

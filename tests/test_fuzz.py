@@ -85,6 +85,7 @@ def test_random_bytes(data):
     _decode_both(data)
 
 
+@pytest.mark.slow  # 200 mutated logs each: the full suite's
 @FUZZ
 @given(st.binary(max_size=2000), st.binary(max_size=300))
 def test_random_bytes_around_a_clean_log(before, after):
@@ -97,6 +98,7 @@ def _accepted_spikes_were_sent(decoded):
     assert got <= SENT
 
 
+@pytest.mark.slow  # 200 mutated logs each: the full suite's
 @FUZZ
 @given(st.lists(st.integers(0, len(CLEAN) * 8 - 1), min_size=1, max_size=40))
 def test_bit_flips(positions):
@@ -117,6 +119,7 @@ def test_truncation(cut):
     )
 
 
+@pytest.mark.slow  # 200 mutated logs each: the full suite's
 @FUZZ
 @given(
     st.lists(st.tuples(st.integers(0, len(CLEAN)), st.binary(min_size=1, max_size=8)), max_size=10)
@@ -128,6 +131,7 @@ def test_insertion(insertions):
     _accepted_spikes_were_sent(_decode_both(bytes(data)))
 
 
+@pytest.mark.slow  # 200 mutated logs each: the full suite's
 @FUZZ
 @given(st.lists(st.tuples(st.integers(0, len(CLEAN) - 1), st.integers(1, 8)), max_size=10))
 def test_deletion(deletions):
