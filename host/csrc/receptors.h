@@ -1,14 +1,14 @@
 /* The receptor extension's C interface (neurohand._receptors), shared by its units:
  * receptors.c (the Izhikevich kernel and the differentiator neuron) and currents.c (a
- * source's samples -> input currents). receptors_build.py declares the same functions to
- * cffi. */
+ * source's samples -> input currents). receptors_build.py hands these declarations to cffi
+ * as they are, apart from the include guard and the includes. */
 
 #ifndef NH_RECEPTORS_H
 #define NH_RECEPTORS_H
 
 #include <stdint.h>
 
-/* receptor kinds of nh_currents: host/encoders/hand.py's _KIND */
+/* receptor kinds of nh_currents (cffi gives them to host/encoders/hand.py) */
 #define NH_SA 0
 #define NH_RA 1
 #define NH_THERMO 2

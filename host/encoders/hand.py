@@ -63,7 +63,7 @@ def _gain(gains, channel, receptor):
     return gains.ra_fingertip_per_n_per_s if fingertip else gains.ra_skin_per_n_per_s
 
 
-_KIND = {SA: 0, RA: 1, THERMO: 2}  # csrc/receptors.h's NH_SA, NH_RA, NH_THERMO
+_KIND = {SA: _lib.NH_SA, RA: _lib.NH_RA, THERMO: _lib.NH_THERMO}  # csrc/receptors.h
 _EXP_CONSTANTS = np.array(
     [exp64.INV_LN2, exp64.LN2_HI, exp64.LN2_LO, exp64.LOW, exp64.HIGH, *exp64.COEFFICIENTS]
 )
