@@ -11,6 +11,8 @@ encoders.spindle for the run.
               its pair): 135 inputs in place of 111
     dirbias   dir, and the fingertip SA neurons' threshold moved from 0.76 N to 0.04 N:
               0.72 N added to each directional channel (its RA neuron sees no change)
+    bias      the same threshold without the split: each axis's channel is |x| + 0.72 N
+              (its RA neuron sees |d|x|/dt|, which is |dx/dt| away from zero crossings)
     pop4      four Ia and four II afferents per stretch sensor in place of one each, with
               independent draws: 141 inputs
     gamma16   the spindle afferents' Poisson draws replaced by a gamma renewal process of
@@ -36,14 +38,14 @@ STRETCH_SENSORS = trial_encoding.STRETCH_SENSORS
 
 def variant_encoding(variant):
     directional = variant.startswith("dir")
-    shift = SA_SHIFT_N if variant == "dirbias" else 0.0
+    shift = SA_SHIFT_N if variant in ("dirbias", "bias") else 0.0
     population = 4 if variant == "pop4" else 1
     signs = ("+", "-") if directional else ("",)
     layout = Layout(fingertips=tuple(f + s for f in FINGERTIPS for s in signs))
 
     def fingertip_values(v):
         if not directional:
-            return v
+            return np.abs(v) + shift if shift else v
         columns = []
         for s in range(len(FINGERTIPS)):
             x, y, z = v[:, 3 * s], v[:, 3 * s + 1], v[:, 3 * s + 2]
@@ -97,6 +99,13 @@ def main(variant, folder, out):
 
 
 if __name__ == "__main__":
-    if len(sys.argv) != 4 or sys.argv[1] not in ("base", "dir", "dirbias", "pop4", "gamma16"):
+    if len(sys.argv) != 4 or sys.argv[1] not in (
+        "base",
+        "dir",
+        "dirbias",
+        "bias",
+        "pop4",
+        "gamma16",
+    ):
         raise SystemExit(__doc__)
     main(*sys.argv[1:4])
