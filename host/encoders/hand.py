@@ -31,16 +31,7 @@ import numpy as np
 from ..layout import ACCELERATION, FINGERTIP_RATE_HZ, RA, SA, SKIN_RATE_HZ, THERMO, Layout
 from . import exp64, izhikevich
 from .currents import DEFAULT_GAINS, ra_current, sa_current, thermo_current
-from .izhikevich import _ffi, _lib
-
-_C_TYPES = {np.dtype(t): _ffi.typeof(c) for t, c in
-            ((np.float64, "double[]"), (np.float32, "float[]"), (np.int32, "int32_t[]"),
-             (np.int64, "int64_t[]"))}  # fmt: skip
-
-
-def _ptr(array):
-    """A C pointer into a contiguous numpy array, which keeps the array alive."""
-    return _ffi.from_buffer(_C_TYPES[array.dtype], array)
+from .izhikevich import _lib, _ptr
 
 
 @dataclass

@@ -109,9 +109,15 @@ def step_constants(dt_ms, a, b):
             np.float32(1.0) - dt_a, dt_a * np.asarray(b, dtype=np.float32))  # fmt: skip
 
 
-def _ptr(array, ctype):
-    # from_buffer keeps the array alive for as long as the C pointer is
-    return _ffi.from_buffer(ctype + "[]", array)
+_C_TYPES = {np.dtype(t): _ffi.typeof(c + "[]") for t, c in
+            ((np.float64, "double"), (np.float32, "float"), (np.int64, "int64_t"),
+             (np.int32, "int32_t"), (np.uint8, "uint8_t"))}  # fmt: skip
+
+
+def _ptr(array):
+    """A C pointer of the array's own type into a contiguous numpy array, which keeps the
+    array alive as long as the pointer is."""
+    return _ffi.from_buffer(_C_TYPES[array.dtype], array)
 
 
 class Kernel:
@@ -125,13 +131,12 @@ class Kernel:
         self._n = n = pop.n_padded
         self._done = np.zeros(2, dtype=np.int64)  # steps, events done by the last call
         self._scratch = (np.empty(n // _LANES, dtype=np.uint8), np.empty(n, dtype=np.float32))
-        self._constants = (decay, gain)  # the pointers below keep them alive too
-        self._head = [n] + [_ptr(pop.padded(k), "float") for k in ("v", "u", "current")]
-        self._head += [_ptr(decay, "float"), _ptr(gain, "float")]
-        self._head += [_ptr(pop.padded(k), "float") for k in ("c", "d", "v_peak")]
+        self._head = [n] + [_ptr(pop.padded(k)) for k in ("v", "u", "current")]
+        self._head += [_ptr(decay), _ptr(gain)]
+        self._head += [_ptr(pop.padded(k)) for k in ("c", "d", "v_peak")]
         self._head += [float(h), float(hk004), float(k1)]
-        self._tail = [_ffi.from_buffer("int64_t[]", self._done[i : i + 1]) for i in (0, 1)]
-        self._tail += [_ptr(self._scratch[0], "uint8_t"), _ptr(self._scratch[1], "float")]
+        self._tail = [_ptr(self._done[i : i + 1]) for i in (0, 1)]
+        self._tail += [_ptr(self._scratch[0]), _ptr(self._scratch[1])]
 
     def run(self, n_steps, ev_step, ev_first, ev_count, ev_values):
         """Advance n_steps steps with held currents changed by events (csrc/receptors.c;
@@ -146,10 +151,10 @@ class Kernel:
             spike_neuron = np.empty(capacity, dtype=np.int32)
             count = _lib.nh_izh_run(
                 *self._head, n_steps - step0,
-                _ptr(ev_step[event0:] - step0, "int64_t"), _ptr(ev_first[event0:], "int32_t"),
-                _ptr(ev_count[event0:], "int32_t"), _ptr(ev_values[value0:], "float"),
-                len(ev_step) - event0, _ptr(spike_step, "int64_t"),
-                _ptr(spike_neuron, "int32_t"), capacity, *self._tail,
+                _ptr(ev_step[event0:] - step0), _ptr(ev_first[event0:]),
+                _ptr(ev_count[event0:]), _ptr(ev_values[value0:]),
+                len(ev_step) - event0, _ptr(spike_step),
+                _ptr(spike_neuron), capacity, *self._tail,
             )  # fmt: skip
             steps_out.append(spike_step[:count] + step0)
             neurons_out.append(spike_neuron[:count])
