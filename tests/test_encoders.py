@@ -127,8 +127,6 @@ def test_thermoreceptor_bursts_at_the_activation_temperature():
 
 
 DOCUMENTED_RATES = [  # (neuron, gain x input, spikes in 1 s): the table in currents.py
-    (SA, 5 * 0.5, 0), (SA, 5 * 1.0, 10), (SA, 5 * 2.0, 21), (SA, 5 * 4.0, 39),
-    (SA, 5 * 8.0, 73), (SA, 5 * 16.0, 172),
     (SA, 12 * 0.25, 1), (SA, 12 * 0.5, 13), (SA, 12 * 1.0, 25), (SA, 12 * 2.0, 47),
     (SA, 12 * 4.0, 87),
     (RA, 0.1 * 5, 1), (RA, 0.1 * 10, 9), (RA, 0.1 * 50, 22), (RA, 0.1 * 200, 63),
@@ -144,9 +142,38 @@ def test_documented_rates(params, current, spikes):
     assert _rate(params, current)[0] == pytest.approx(spikes, abs=2)
 
 
+@pytest.mark.parametrize(
+    "force, spikes",
+    [(0.0, 0), (0.02, 0), (0.1, 7), (0.5, 12), (1.0, 17), (2.0, 27), (4.0, 45), (8.0, 78),
+     (16.0, 172)],
+)  # fmt: skip
+def test_documented_fingertip_sa_rates(force, spikes):
+    """The fingertip SA rows of currents.py's table, through the hand encoder: the neurons
+    start at rest under their bias, so a sensor at rest (or below 0.04 N) stays silent."""
+    t = np.arange(0, 1, 1 / 333.0)
+    values = np.zeros((len(t), 12))
+    values[:, 0] = values[:, 4] = force  # thumb Fx and index Fy: both signs of shear
+    values[:, 4] *= -1
+    out = encode_trial({"fingertip": (t, values)}, 1.0)
+    names = Layout().neuron_names()
+    for name in ("thumb.Fx.SA", "index.Fy.SA"):
+        assert (out.neuron == names.index(name)).sum() == pytest.approx(spikes, abs=2)
+
+
+def test_neurons_start_at_rest_under_their_bias():
+    v, u = SA.resting_state(3.6)
+    assert 0.04 * v * v + 5 * v + 140 - u + 3.6 == pytest.approx(0, abs=1e-9)
+    assert v < SA.resting_state(3.99)[0]  # the stable branch, below the saddle
+    with pytest.raises(ValueError, match="no resting state"):
+        SA.resting_state(4.5)
+    pop = Population([SA, SA], currents=[3.6, 0.0])
+    assert pop.current.tolist() == pytest.approx([3.6, 0.0])
+    assert len(simulate(np.full((5000, 2), [3.6, 0.0], np.float32), SA, population=pop)[0]) == 0
+
+
 def test_gains_defaults_match_the_documented_table():
     g = currents.Gains()
-    assert (g.sa_fingertip_per_n, g.sa_skin_per_n) == (5, 12)
+    assert (g.sa_fingertip_per_n, g.sa_fingertip_bias, g.sa_skin_per_n) == (5, 3.6, 12)
     assert (g.ra_fingertip_per_n_per_s, g.ra_skin_per_n_per_s, g.ra_accel_per_g_per_s) == (
         0.1, 0.25, 0.1,
     )  # fmt: skip
@@ -327,10 +354,12 @@ def _reference_runs(ops, dt_ms=1.0, t0_s=0.0):
             end = max(step, int(np.ceil((op[1] - t0_s) * 1000.0 / dt_ms - 1e-9)))
             runs.append((step, end))
             step = end
-    held = np.zeros((step, encoder.layout.n_neurons), dtype=np.float32)
+    bias = np.array(encoder.bias_currents(), dtype=np.float32)  # held before a first sample
+    held = np.tile(bias, (step, 1))
     for at, _, first, row in sorted(events, key=lambda e: (e[0], e[1])):
         held[at:, first : first + len(row)] = row
-    steps, neurons = simulate_reference(held, encoder.population_params(), dt_ms)
+    params = encoder.population_params()
+    steps, neurons = simulate_reference(held, params, dt_ms, Population(params, bias))
     return [
         (steps[(steps >= a) & (steps < b)], neurons[(steps >= a) & (steps < b)]) for a, b in runs
     ]

@@ -7,7 +7,7 @@
  *           (what numpy's astype gives on x86-64); a step before current_step is late and
  *           takes current_step
  *
- *   SA      gain * fabs(x)
+ *   SA      gain * fabs(x) + bias
  *   RA      dt = max(t - t_prev, T_s) (NaN stays NaN, as np.maximum);
  *           rate = dt > 0 ? fabs(x - x_prev) * (1 / dt) : 0;  gain * rate
  *           (t_prev, x_prev): the source's previous sample, or the sample itself for the
@@ -54,8 +54,8 @@ int64_t nh_sample_steps(int64_t n, const double *times, double t0_s, double dt_m
 
 void nh_currents(int64_t n, const double *times, const double *values, int32_t n_channels,
                  int32_t n_neurons, const int32_t *kind, const int32_t *column,
-                 const double *gain, double min_interval, double t_max, double sigma2,
-                 double i_max, const double *exp_constants, int32_t exp_degree,
+                 const double *gain, const double *bias, double min_interval, double t_max,
+                 double sigma2, double i_max, const double *exp_constants, int32_t exp_degree,
                  double *previous, int32_t *has_previous, float *out) {
     if (n <= 0) return;
     const double *x_before = *has_previous ? previous + 1 : values;
@@ -70,7 +70,7 @@ void nh_currents(int64_t n, const double *times, const double *values, int32_t n
             const double xi = x[column[i]];
             double current;
             if (kind[i] == NH_SA) {
-                current = gain[i] * fabs(xi);
+                current = gain[i] * fabs(xi) + bias[i];
             } else if (kind[i] == NH_RA) {
                 current = gain[i] * (dt > 0 ? fabs(xi - x_before[column[i]]) * per_s : 0.0);
             } else {

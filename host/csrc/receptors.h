@@ -31,14 +31,15 @@ int64_t nh_sample_steps(int64_t n, const double *times, double t0_s, double dt_m
                         int64_t current_step, int64_t *out);
 
 /* The currents of n samples (times (n,), values (n x n_channels) row-major) into out
- * (n x n_neurons): neuron i is of kind[i] on channel column[i] with gain[i]. previous is
+ * (n x n_neurons): neuron i is of kind[i] on channel column[i] with gain[i] and bias[i]
+ * (added to an SA neuron's current; the other kinds ignore it). previous is
  * (t, x[0..n_channels)) of the source's last sample, valid where *has_previous; both are
  * updated. exp_constants: exp64.py's INV_LN2, LN2_HI, LN2_LO, LOW, HIGH and its
  * exp_degree + 1 coefficients. */
 void nh_currents(int64_t n, const double *times, const double *values, int32_t n_channels,
                  int32_t n_neurons, const int32_t *kind, const int32_t *column,
-                 const double *gain, double min_interval, double t_max, double sigma2,
-                 double i_max, const double *exp_constants, int32_t exp_degree,
+                 const double *gain, const double *bias, double min_interval, double t_max,
+                 double sigma2, double i_max, const double *exp_constants, int32_t exp_degree,
                  double *previous, int32_t *has_previous, float *out);
 
 #endif

@@ -1,6 +1,7 @@
 """Sensor samples -> receptor input currents (mV/ms), held between samples.
 
-    SA       I = g_SA |x|                     x: tared force (N); either sign of a shear axis
+    SA       I = g_SA |x| + b_SA              x: tared force (N); either sign of a shear axis;
+                                              b_SA a bias current, 0 for the skin
     RA       I = g_RA |x_k - x_k-1| / max(t_k - t_k-1, T_s)   the magnitude of the rate of
                                               change, from the channel's previous sample (0 for
                                               the first); T_s the source's sample period, since
@@ -12,9 +13,16 @@ Gains (constructor parameters of `Gains`) put each sensor's working range on the
 useful firing range. Spikes in the first second of a held input (tests/test_encoders.py
 checks this table):
 
-    SA fingertip  5 per N        0.5 N -> 0, 1 N -> 10, 2 N -> 21, 4 N -> 39, 8 N -> 73,
-                                 16 N -> 172 (fingertip grasp forces are 0.5-15 N; the
-                                 OMD-20-SE-40N spans 40 N). SA rheobase is 3.8 mV/ms.
+    SA fingertip  5 per N,       0 N -> 0, 0.1 N -> 7, 0.5 N -> 12, 1 N -> 17, 2 N -> 27,
+                  bias 3.6 mV/ms 4 N -> 45, 8 N -> 78, 16 N -> 172 (from rest under the bias;
+                                 fingertip grasp forces are 0.5-15 N; the OMD-20-SE-40N spans
+                                 40 N). The SA rheobase is 3.8 mV/ms, so the bias puts the
+                                 threshold at 0.04 N: human fingertip SA afferents respond to
+                                 a few mN ([sa-threshold] in docs/references.md), and 0.04 N
+                                 is four times the OptoForce's noise on a noisy set-up, so a
+                                 sensor at rest stays silent. Without the bias the threshold
+                                 is 0.76 N, which hides the light shear of most contacts
+                                 (docs/evaluation/snn-recipe, sixth round).
     SA skin       12 per N       0.25 N -> 1 (onset), 0.5 N -> 13, 1 N -> 25, 2 N -> 47,
                                  4 N -> 87 (a palm press spreads over 7 cells x 3 sensors:
                                  0.1-3 N each)
@@ -32,7 +40,7 @@ checks this table):
 The state a streaming encoder carries is the previous sample of each RA channel.
 
 The float operations: everything in float64, rounded once to float32 at the end:
-    SA       gain * |x|
+    SA       gain * |x| + bias
     RA       dt = max(t - t_prev, T_s)  (NaN stays NaN);  rate = |x - x_prev| * (1 / dt) if
              dt > 0 else 0;  gain * rate.  (t_prev, x_prev) = (t, x) for a channel's first
              sample
@@ -55,6 +63,7 @@ I_MAX = 20.0
 @dataclass(frozen=True)
 class Gains:
     sa_fingertip_per_n: float = 5.0
+    sa_fingertip_bias: float = 3.6  # mV/ms, just under the SA rheobase
     sa_skin_per_n: float = 12.0
     ra_fingertip_per_n_per_s: float = 0.1
     ra_skin_per_n_per_s: float = 0.25
@@ -67,8 +76,8 @@ class Gains:
 DEFAULT_GAINS = Gains()
 
 
-def sa_current(values, gain):
-    return gain * np.abs(values)
+def sa_current(values, gain, bias=0.0):
+    return gain * np.abs(values) + bias
 
 
 def ra_current(times_s, values, gain, previous=None, min_interval_s=0.0):

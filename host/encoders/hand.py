@@ -41,6 +41,11 @@ class Spikes:
     step: np.ndarray  # int64 step index since the encoder's t0
 
 
+def _bias(gains, channel, receptor):
+    """The bias current of a receptor on a channel (currents.py): the fingertip SA neurons'."""
+    return gains.sa_fingertip_bias if receptor == SA and channel.group == "fingertip" else 0.0
+
+
 def _gain(gains, channel, receptor):
     """The gain of a receptor on a channel (currents.py documents them); 0 for the
     thermoreceptor, whose tuning curve has its own scale."""
@@ -79,28 +84,30 @@ class _Source:
             raise ValueError("a source's neurons must be consecutive in the layout")
         position = {c: i for i, c in enumerate(channel_ids)}
         by_kind = {SA: [], RA: [], THERMO: []}
-        kind, column, gain = [], [], []
+        kind, column, gain, bias = [], [], [], []
         for j, k in enumerate(neurons):
             n = layout.neurons[k]
-            g = _gain(gains, layout.channels[n.channel], n.receptor)
-            by_kind[n.receptor].append((j, position[n.channel], g))
+            channel = layout.channels[n.channel]
+            g, b = _gain(gains, channel, n.receptor), _bias(gains, channel, n.receptor)
+            by_kind[n.receptor].append((j, position[n.channel], g, b))
             kind.append(_KIND[n.receptor])
             column.append(position[n.channel])
             gain.append(g)
-        # (output columns, input columns, gains) per receptor type, for vector arithmetic
+            bias.append(b)
+        # (output columns, input columns, gains, biases) per receptor type, for vector arithmetic
         self.sa, self.ra, self.thermo = (
             tuple(np.array(x) for x in zip(*by_kind[r])) if by_kind[r] else None
             for r in (SA, RA, THERMO)
         )
         self.gains = gains
         self.previous = None
-        # the C path's per-neuron receptor, input column and gain, and its previous sample
+        # the C path's per-neuron receptor, input column, gain and bias, and its previous sample
         self._c = {
             "kind": np.array(kind, dtype=np.int32), "column": np.array(column, dtype=np.int32),
-            "gain": np.array(gain, dtype=np.float64),
+            "gain": np.array(gain, dtype=np.float64), "bias": np.array(bias, dtype=np.float64),
             "previous": np.zeros(1 + len(channel_ids)), "has_previous": np.zeros(1, np.int32),
         }  # fmt: skip
-        self._c_args = [_ptr(self._c[k]) for k in ("kind", "column", "gain")]
+        self._c_args = [_ptr(self._c[k]) for k in ("kind", "column", "gain", "bias")]
         self._c_args += [self.min_interval_s, gains.t_max_c, (gains.t_max_c - gains.t_a_c) ** 2,
                          gains.i_max, _ptr(_EXP_CONSTANTS), exp64.DEGREE,
                          _ptr(self._c["previous"]), _ptr(self._c["has_previous"])]  # fmt: skip
@@ -110,7 +117,7 @@ class _Source:
         float64 and rounded once; the RA neurons' previous sample moves on."""
         out = np.empty((len(values), self.n_neurons), dtype=np.float64)
         if self.sa is not None:
-            out[:, self.sa[0]] = sa_current(values[:, self.sa[1]], self.sa[2])
+            out[:, self.sa[0]] = sa_current(values[:, self.sa[1]], self.sa[2], self.sa[3])
         if self.ra is not None:
             rates, self.previous = ra_current(
                 times_s, values, 1.0, self.previous, self.min_interval_s
@@ -156,7 +163,8 @@ class HandEncoder:
         self.gains = gains
         self.dt_ms = dt_ms
         self.t0_s = t0_s
-        self._kernel = izhikevich.Kernel(izhikevich.Population(self.population_params()), dt_ms)
+        population = izhikevich.Population(self.population_params(), self.bias_currents())
+        self._kernel = izhikevich.Kernel(population, dt_ms)
         self.sources = {}
         fingertip = self.layout.group_channels("fingertip")
         if fingertip:
@@ -180,6 +188,11 @@ class HandEncoder:
         """IzhikevichParams of each neuron: SA, RA, and RA for the thermoreceptors."""
         params = {SA: izhikevich.SA, RA: izhikevich.RA, THERMO: izhikevich.RA}
         return [params[n.receptor] for n in self.layout.neurons]
+
+    def bias_currents(self):
+        """Each neuron's bias current (mV/ms), which it holds before its first sample."""
+        return [_bias(self.gains, self.layout.channels[n.channel], n.receptor)
+                for n in self.layout.neurons]  # fmt: skip
 
     def push(self, source, times_s, values):
         """Samples of one source: times_s (n,) seconds, increasing; values (n, channels)."""

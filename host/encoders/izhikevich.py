@@ -25,8 +25,8 @@ one of its five operations; it rounds differently from the textbook order, so a 
 move by a step where a crossing of v_peak is close (the rates of currents.py's table moved by
 up to 4 spikes/s when this form replaced v + ((h0.04 v + h5) v + hw)). The C extension
 (csrc/receptors.c, which the hand encoder runs too) and `simulate_reference` give the same
-spikes bit for bit. Neurons start at rest (the stable fixed point for I = 0), so nothing
-fires before an input arrives.
+spikes bit for bit. Neurons start at rest (the stable fixed point of their initial held
+current, I = 0 unless a bias is given), so nothing fires before an input arrives.
 
 Parameters from the paper's Table (docs/references.md [paper]): SA a 0.02, b 0.2, c -65, d 8;
 RA a 0.02, b 0.25, c -55, d 4; both v_peak 30 mV.
@@ -49,10 +49,14 @@ class IzhikevichParams:
     d: float
     v_peak: float = 30.0
 
-    def resting_state(self):
-        """(v, u) of the stable fixed point at I = 0: 0.04 v^2 + (5 - b) v + 140 = 0."""
+    def resting_state(self, current=0.0):
+        """(v, u) of the stable fixed point at a constant I: 0.04 v^2 + (5 - b) v + 140 + I
+        = 0 (it exists below the saddle-node current (5 - b)^2 / 0.16 - 140: 4 mV/ms for SA)."""
         p = 5.0 - self.b
-        v = (-p - np.sqrt(p * p - 4 * 0.04 * 140)) / (2 * 0.04)
+        discriminant = p * p - 4 * 0.04 * (140 + current)
+        if discriminant < 0:
+            raise ValueError("no resting state: %g mV/ms makes the neuron fire" % current)
+        v = (-p - np.sqrt(discriminant)) / (2 * 0.04)
         return float(v), float(self.b * v)
 
 
@@ -66,21 +70,26 @@ _LANES = 8  # the C kernel runs 8 neurons per vector instruction
 class Population:
     """Per-neuron parameters and state of n neurons (float32 arrays of length n).
 
-    The arrays are views into buffers padded to a multiple of 8 neurons, which the C kernel
-    runs whole: the padding neurons get no input, rest, and never fire.
+    currents: each neuron's initial held input (mV/ms; 0 if None), which it starts at rest
+    under. The arrays are views into buffers padded to a multiple of 8 neurons, which the C
+    kernel runs whole: the padding neurons get no input, rest, and never fire.
     """
 
-    def __init__(self, params):
+    def __init__(self, params, currents=None):
         params = list(params)
         self.n = len(params)
         padded = params + [SA] * (-self.n % _LANES)
+        held = np.zeros(len(padded), dtype=np.float32)
+        if currents is not None:
+            held[: self.n] = currents
         self._buffers = {}
         for name in ("a", "b", "c", "d", "v_peak"):
             self._buffers[name] = np.array([getattr(p, name) for p in padded], dtype=np.float32)
-        rest = np.array([p.resting_state() for p in padded], dtype=np.float32).reshape(-1, 2)
+        rest = [p.resting_state(float(i)) for p, i in zip(padded, held)]
+        rest = np.array(rest, dtype=np.float32).reshape(-1, 2)
         self._buffers["v"] = rest[:, 0].copy()
         self._buffers["u"] = rest[:, 1].copy()
-        self._buffers["current"] = np.zeros(len(padded), dtype=np.float32)
+        self._buffers["current"] = held
         for name, buffer in self._buffers.items():
             setattr(self, name, buffer[: self.n])
 
