@@ -2,6 +2,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from hypothesis import HealthCheck, settings
 
 from neurohand.board import micropython_port
 
@@ -10,6 +11,13 @@ VECTOR_DIR = ROOT / "shared_protocol" / "vectors"
 TESTS = Path(__file__).resolve().parent
 
 sys.path.insert(0, str(TESTS))  # the portable helpers (protocol_vectors) import as top level
+
+# The property tests check results, not speed: on a loaded, shared machine neither input
+# generation nor an example may fail for taking long (tests that set their own settings
+# inherit this).
+settings.register_profile("shared-machine", deadline=None,
+                          suppress_health_check=[HealthCheck.too_slow])  # fmt: skip
+settings.load_profile("shared-machine")
 
 
 @pytest.fixture(scope="session")
