@@ -160,6 +160,17 @@ def test_documented_fingertip_sa_rates(force, spikes):
         assert (out.neuron == names.index(name)).sum() == pytest.approx(spikes, abs=2)
 
 
+def test_skin_sa_bias_moves_its_threshold():
+    t = np.arange(0, 1, 1 / 100.0)
+    values = np.zeros((len(t), 8))
+    values[:, 0], values[:, 6:] = 0.1, 30.0  # 0.1 N on a force sensor, skin warm
+    cell = "cell%d" % Layout().skin_cell_ids[0]
+    sa = Layout().neuron_names().index(cell + ".force0.SA")
+    assert (encode_trial({cell: (t, values)}, 1.0).neuron == sa).sum() == 0
+    biased = encode_trial({cell: (t, values)}, 1.0, gains=currents.Gains(sa_skin_bias=3.32))
+    assert (biased.neuron == sa).sum() > 5
+
+
 def test_neurons_start_at_rest_under_their_bias():
     v, u = SA.resting_state(3.6)
     assert 0.04 * v * v + 5 * v + 140 - u + 3.6 == pytest.approx(0, abs=1e-9)

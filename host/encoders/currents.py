@@ -1,7 +1,7 @@
 """Sensor samples -> receptor input currents (mV/ms), held between samples.
 
     SA       I = g_SA |x| + b_SA              x: tared force (N); either sign of a shear axis;
-                                              b_SA a bias current, 0 for the skin
+                                              b_SA a bias current
     RA       I = g_RA |x_k - x_k-1| / max(t_k - t_k-1, T_s)   the magnitude of the rate of
                                               change, from the channel's previous sample (0 for
                                               the first); T_s the source's sample period, since
@@ -23,9 +23,11 @@ checks this table):
                                  sensor at rest stays silent. Without the bias the threshold
                                  is 0.76 N, which hides the light shear of most contacts
                                  (docs/evaluation/snn-recipe, sixth round).
-    SA skin       12 per N       0.25 N -> 1 (onset), 0.5 N -> 13, 1 N -> 25, 2 N -> 47,
-                                 4 N -> 87 (a palm press spreads over 7 cells x 3 sensors:
-                                 0.1-3 N each)
+    SA skin       12 per N,      0.25 N -> 1 (onset), 0.5 N -> 13, 1 N -> 25, 2 N -> 47,
+                  no bias        4 N -> 87 (a palm press spreads over 7 cells x 3 sensors:
+                                 0.1-3 N each: above the 0.32 N threshold, which a bias of
+                                 3.32 mV/ms would move to 0.04 N; that changed nothing,
+                                 docs/evaluation/snn-recipe, seventh round)
     RA fingertip  0.1 per N/s    5 N/s -> 1 (the onset only), 10 N/s -> 9, 50 N/s -> 22,
                                  200 N/s -> 63. The RA neuron fires from 0.66 mV/ms on; the
                                  OptoForce's noise (2.5 mN resolution; 10 mN on a noisy
@@ -65,6 +67,7 @@ class Gains:
     sa_fingertip_per_n: float = 5.0
     sa_fingertip_bias: float = 3.6  # mV/ms, just under the SA rheobase
     sa_skin_per_n: float = 12.0
+    sa_skin_bias: float = 0.0  # mV/ms
     ra_fingertip_per_n_per_s: float = 0.1
     ra_skin_per_n_per_s: float = 0.25
     ra_accel_per_g_per_s: float = 0.1

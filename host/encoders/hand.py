@@ -42,8 +42,10 @@ class Spikes:
 
 
 def _bias(gains, channel, receptor):
-    """The bias current of a receptor on a channel (currents.py): the fingertip SA neurons'."""
-    return gains.sa_fingertip_bias if receptor == SA and channel.group == "fingertip" else 0.0
+    """The bias current of a receptor on a channel (currents.py): the SA neurons' only."""
+    if receptor != SA:
+        return 0.0
+    return gains.sa_fingertip_bias if channel.group == "fingertip" else gains.sa_skin_bias
 
 
 def _gain(gains, channel, receptor):

@@ -1,7 +1,10 @@
 """The fourth round's encoder variants (docs/evaluation/snn-recipe/README.md): the simulated
 dataset encoded as `neurohand encode --bin-ms 40` does, with one receptor model changed.
 An experiment, not a supported encoder: it swaps functions of encoders.trial and
-encoders.spindle for the run.
+encoders.spindle for the run. Each variant changes one thing on top of the package's
+encoders; the fingertip variants (dir, dirbias, bias) start from the fingertip SA neurons
+without their bias current (as the package was before the sixth round made the bias its
+default), so that they mean what the rounds measured.
 
     python docs/evaluation/snn-recipe/encoder_variants.py VARIANT grasps/ OUT.npz
 
@@ -13,8 +16,13 @@ encoders.spindle for the run.
               0.72 N added to each directional channel (its RA neuron sees no change)
     bias      the same threshold without the split: each axis's channel is |x| + 0.72 N
               (its RA neuron sees |d|x|/dt|, which is |dx/dt| away from zero crossings)
+    skinbias  the skin's SA neurons' threshold moved from 0.32 N to 0.04 N, as the
+              fingertips' are: a bias current of 3.32 mV/ms (3.8 - 12 per N x 0.04 N)
     pop4      four Ia and four II afferents per stretch sensor in place of one each, with
               independent draws: 141 inputs
+    antagonist  each finger's flexor spindles beside its extensor's: a second Ia and II
+              pair per stretch sensor driven by the antagonist muscle's length 1 - L (and
+              so its velocity -dL/dt), independent draws: 20 spindle inputs in place of 10
     gamma16   the spindle afferents' Poisson draws replaced by a gamma renewal process of
               order 16 (the same rates; interspike intervals with a coefficient of
               variation of 0.25 in place of 1)
@@ -29,6 +37,7 @@ from neurohand.dataset.spikes import save_spikes
 from neurohand.encoders import batch
 from neurohand.encoders import spindle as spindle_encoding
 from neurohand.encoders import trial as trial_encoding
+from neurohand.encoders.currents import DEFAULT_GAINS, Gains
 from neurohand.encoders.hand import encode_trial
 from neurohand.layout import FINGERTIPS, Layout
 
@@ -40,6 +49,13 @@ def variant_encoding(variant):
     directional = variant.startswith("dir")
     shift = SA_SHIFT_N if variant in ("dirbias", "bias") else 0.0
     population = 4 if variant == "pop4" else 1
+    antagonist = variant == "antagonist"
+    if antagonist:
+        population = 2  # per kind: the extensor's afferent (k 0), the flexor's (k 1)
+    fingertip_variant = variant in ("dir", "dirbias", "bias")
+    gains = Gains(sa_fingertip_bias=0.0) if fingertip_variant else DEFAULT_GAINS
+    if variant == "skinbias":
+        gains = Gains(sa_skin_bias=3.32)
     signs = ("+", "-") if directional else ("",)
     layout = Layout(fingertips=tuple(f + s for f in FINGERTIPS for s in signs))
 
@@ -59,11 +75,12 @@ def variant_encoding(variant):
         if "fingertip" in streams:
             t, v = streams["fingertip"]
             streams["fingertip"] = (t, fingertip_values(v))
-        spikes = encode_trial(streams, trial.duration_s, layout)
+        spikes = encode_trial(streams, trial.duration_s, layout, gains)
         neuron, time_s = [spikes.neuron.astype(np.int64)], [spikes.time_s]
         t, lengths = trial_encoding.stretch_lengths(trial)
         for k in range(population):  # per sensor: the Ia afferents, then the II
-            ids, times = spindle_encoding.encode_stretch(t, lengths, seed=seed * 1000 + k)
+            muscle = 1.0 - lengths if antagonist and k == 1 else lengths
+            ids, times = spindle_encoding.encode_stretch(t, muscle, seed=seed * 1000 + k)
             kind = ids % 2
             neuron.append(layout.n_neurons + (ids - kind) * population + kind * population + k)
             time_s.append(times)
@@ -104,7 +121,9 @@ if __name__ == "__main__":
         "dir",
         "dirbias",
         "bias",
+        "skinbias",
         "pop4",
+        "antagonist",
         "gamma16",
     ):
         raise SystemExit(__doc__)
