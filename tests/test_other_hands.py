@@ -98,6 +98,37 @@ def test_each_kind_gets_its_receptors_and_they_follow_the_signal(hand):
     assert cal["streams"]["joints"]["low"][3] == cal["streams"]["joints"]["high"][3] == 10.0
 
 
+def test_the_sa_threshold_sits_at_four_times_the_sensors_noise(hand):
+    dataset = open_dataset(hand["train"])
+    cal = by_kind.fit(dataset, dataset.manifest["streams"])
+    tips = cal["streams"]["tips"]
+    scale, bias = tips["touch_scale"]["force"], tips["sa_bias"]["force"]
+    threshold = (3.8 - bias) * scale / by_kind.I_SA  # N of p at which SA starts to fire
+    assert 4 * np.sqrt(2) * 0.01 * 0.5 < threshold < 4 * np.sqrt(2) * 0.01 * 2  # noise 0.01 N
+    # a press of 0.3 N, well under the unbiased threshold (3.8 / 30 of s_p, about 0.76 N)
+    rng = np.random.default_rng(5)
+    trial = _trial(rng, heavy=False)
+    t = trial.streams["tips"].t
+    values = np.array(trial.streams["tips"].values)
+    values[:, :3] = np.where(t[:, None] > 0.5, 0.3, 0.0) + rng.normal(0, 0.01, (len(t), 3))
+    trial.streams["tips"].values = values
+    sa = [k for k, n in enumerate(by_kind.neurons(cal)[0]) if n.startswith("tips.") and
+          n.endswith(".SA")]  # fmt: skip
+    neuron, time_s = by_kind.encode_trial(trial, cal)
+    fired = np.isin(neuron, sa)
+    assert fired.sum() > 10 and time_s[fired].min() > 0.5  # silent at rest, then fires
+    old = json.loads(json.dumps(cal))  # a version 1 calibration: no bias
+    for stream in old["streams"].values():
+        del stream["sa_bias"]
+    neuron, _ = by_kind.encode_trial(trial, old)
+    assert not np.isin(neuron, sa).any()
+
+
+def test_a_sensor_whose_readings_rarely_change_gets_the_largest_bias():
+    parts = [np.zeros((100, 3)), np.full((2, 3), 5.0)]  # quantised: mostly no change at all
+    assert by_kind._sa_bias(parts, 10.0, 0.1) == by_kind.SA_BIAS_MAX == 3.6
+
+
 def test_events_are_spikes_as_counted():
     t = np.array([0.0, 0.01, 0.02])
     stream = Stream(t, np.array([[1.0], [0.0], [3.0]]), ["taxel"], ["events"], 100.0)

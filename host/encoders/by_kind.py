@@ -4,11 +4,11 @@ dataset/kinds.py), with the paper's receptor models. The paper's own hand keeps 
 encoders, a different number of fingertips.
 
 Per channel, from its samples x_j at times t_j, held until the next sample on 1 ms steps
-(nothing before the first):
+(before the first: 0, or an SA neuron's bias, under which it starts at rest):
 
     force, pressure, shear   p = |x - x_0|, x_0 the trial's first sample (a tare: a reading
                              that falls under pressure counts as well as one that rises)
-                             SA (izhikevich.SA)  I = I_SA p / s_p
+                             SA (izhikevich.SA)  I = I_SA p / s_p + b_SA
                              RA (izhikevich.RA)  I = g_r |dp/dt|
     vibration                RA  I = g_r |dx/dt|
     temperature (C)          the thermoreceptor: currents.thermo_current, the paper's tuning
@@ -33,6 +33,19 @@ tensor's meta and in a model file's inputs, so that scoring new data encodes it 
                (currents.py), the noise stays below the RA neuron's rheobase (0.66 mV/ms):
                RA_QUIET = 0.17 mV/ms, so that Gaussian noise's 99th percentile, 3.8 times
                its median magnitude, drives 0.65
+    b_SA       clip(R_SA - I_SA p_th / s_p, 0, b_max): the SA threshold at p_th = 4 sigma_p,
+               four times the noise of p, as the paper's hand's fingertip SA threshold is
+               (0.04 N, four times a noisy OptoForce's 10 mN; currents.py). sigma_p =
+               sqrt(2) m_r T_s / 0.954 (white noise of deviation sigma has a median
+               sample-to-sample change of 0.954 sigma, and p = |x - x_0| holds two samples'
+               noise); T_s the stream's sample period; R_SA the SA rheobase (3.8 mV/ms);
+               b_max the paper's fingertip bias (3.6 mV/ms), so that firing needs some
+               drive. A sensor whose readings mostly do not change at all (m_r = 0, a
+               quantised one) gets b_max: its SA neurons fire from its first step of
+               pressure. Across the simulated hand's fingertips encoded by kind this
+               lifted the SNN by 1-5 points, on the iCub recordings by 5.6
+               (docs/evaluation/snn-recipe, eighth round); calibrations of version 1
+               have no b_SA (0)
     lo, hi     per angle or length channel, its minimum and maximum
 
 Input neurons: per stream, per channel, its receptors in the order above, named
@@ -53,11 +66,13 @@ from ..dataset.kinds import (
 )
 from ..dataset.trial import DatasetError
 from . import izhikevich
-from .currents import ra_current, thermo_current
+from .currents import DEFAULT_GAINS, ra_current, thermo_current
 from .spindle import encode_stretch
 
 I_SA, I_RA = 30.0, 20.0  # mV/ms at the calibration's scale
 RA_QUIET = 0.17  # mV/ms: what the typical (median) rate of change may drive
+SA_NOISE_MARGIN = 4.0  # the SA threshold in units of p's noise (b_SA above)
+SA_BIAS_MAX = DEFAULT_GAINS.sa_fingertip_bias  # mV/ms
 SCALE_PERCENTILE = 99.0
 CALIBRATION_FORMAT = "by-kind"
 RECEPTORS = {
@@ -136,6 +151,15 @@ def _rate_gain(parts):
     return min(gain, RA_QUIET / floor) if floor > 0 else gain
 
 
+def _sa_bias(parts, touch_scale, period_s):
+    """b_SA of the module docstring from the pooled rates of change of p."""
+    values = _pooled(parts)
+    m_r = float(np.median(values)) if values.size else 0.0
+    sigma_p = np.sqrt(2.0) * m_r * period_s / 0.954
+    b = izhikevich.SA_RHEOBASE - I_SA * SA_NOISE_MARGIN * sigma_p / touch_scale
+    return float(np.clip(b, 0.0, SA_BIAS_MAX))
+
+
 def fit(trials, described):
     """The calibration (a JSON-able dict) of streams so described, from an iterable of trials."""
     streams = encoded_streams(described)
@@ -164,15 +188,19 @@ def fit(trials, described):
     for name, kinds in streams.items():
         if lo[name] is None:
             raise DatasetError("stream %r: no trial has samples of it to calibrate on" % name)
+        rate_hz = float(described[name].get("rate_hz") or 0.0)
+        period = 1.0 / rate_hz if rate_hz > 0 else 0.0
+        scale = {k: _scale(v) for k, v in touch[name].items()}
         out[name] = {
             "channels": list(described[name]["channels"]),
             "kinds": list(kinds),
-            "touch_scale": {k: _scale(v) for k, v in touch[name].items()},
+            "touch_scale": scale,
             "rate_gain": {k: _rate_gain(v) for k, v in rates[name].items()},
+            "sa_bias": {k: _sa_bias(rates[name][k], scale[k], period) for k in scale},
             "low": lo[name].tolist(),
             "high": hi[name].tolist(),
         }
-    return {"format": CALIBRATION_FORMAT, "version": 1, "streams": out}
+    return {"format": CALIBRATION_FORMAT, "version": 2, "streams": out}
 
 
 def check_calibration(calibration, described):
@@ -191,11 +219,12 @@ def check_calibration(calibration, described):
                                "encoding's" % name)  # fmt: skip
 
 
-def _held(t_ms, currents, n_steps):
-    """(n_steps, channels): row k the current of the last sample at or before step k."""
+def _held(t_ms, currents, n_steps, before):
+    """(n_steps, channels): row k the current of the last sample at or before step k, and
+    `before` (channels,) where no sample has come yet."""
     k = np.searchsorted(t_ms, np.arange(n_steps), side="right") - 1
     out = currents[np.maximum(k, 0)]
-    out[k < 0] = 0.0
+    out[k < 0] = before
     return out
 
 
@@ -205,12 +234,14 @@ def _receptor_spikes(stream, kinds, cal, n_steps):
     t_ms = (np.asarray(stream.t, dtype=np.float64) * 1000.0).round()
     x = np.asarray(stream.values, dtype=np.float64)
     p = _touch(stream)
-    currents, params, offsets = [], [], []
+    currents, params, offsets, biases = [], [], [], []
     offset = 0
     for c, kind in enumerate(kinds):
         for receptor in RECEPTORS[kind]:
+            bias = 0.0
             if receptor == "SA":
-                current = I_SA * p[:, c] / cal["touch_scale"][kind]
+                bias = cal.get("sa_bias", {}).get(kind, 0.0)  # version 1: none
+                current = I_SA * p[:, c] / cal["touch_scale"][kind] + bias
             elif receptor == "RA":
                 signal = p[:, c : c + 1] if kind in TOUCH else x[:, c : c + 1]
                 current = cal["rate_gain"][kind] * _rate(stream, signal)[:, 0]
@@ -222,11 +253,14 @@ def _receptor_spikes(stream, kinds, cal, n_steps):
             currents.append(current)
             params.append(_MODEL[receptor])
             offsets.append(offset)
+            biases.append(bias)
             offset += 1
     if not currents:
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
-    held = _held(t_ms, np.stack(currents, axis=1), n_steps)
-    step, neuron = izhikevich.simulate(held, params)
+    biases = np.array(biases, dtype=np.float32)
+    held = _held(t_ms, np.stack(currents, axis=1), n_steps, biases)
+    population = izhikevich.Population(params, biases)  # at rest under the bias
+    step, neuron = izhikevich.simulate(held, params, population=population)
     return np.asarray(offsets, dtype=np.int64)[neuron], step
 
 

@@ -62,6 +62,7 @@ class IzhikevichParams:
 
 SA = IzhikevichParams(a=0.02, b=0.2, c=-65.0, d=8.0)
 RA = IzhikevichParams(a=0.02, b=0.25, c=-55.0, d=4.0)
+SA_RHEOBASE = 3.8  # mV/ms: SA fires repetitively above it, on the 1 ms grid (tested)
 
 
 _LANES = 8  # the C kernel runs 8 neurons per vector instruction
