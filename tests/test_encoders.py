@@ -80,6 +80,7 @@ def test_neurons_rest_without_input():
 
 def test_sa_rheobase():
     # A regular-spiking Izhikevich neuron starts to fire repetitively near 3.8 mV/ms.
+    assert izhikevich.SA_RHEOBASE == 3.8
     assert _rate(SA, 3.7, 2.0)[0] <= 1  # at most the onset transient
     assert _rate(SA, 3.9, 2.0)[0] >= 5
 

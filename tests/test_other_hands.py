@@ -14,6 +14,7 @@ from neurohand.dataset.kinds import stream_kinds
 from neurohand.dataset.spikes import load_spikes, save_spikes
 from neurohand.encoders import by_kind
 from neurohand.encoders.batch import encode_dataset
+from neurohand.encoders.izhikevich import SA_RHEOBASE
 from neurohand.encoders.trial import is_this_hand
 from neurohand.training.data import Source
 
@@ -103,7 +104,7 @@ def test_the_sa_threshold_sits_at_four_times_the_sensors_noise(hand):
     cal = by_kind.fit(dataset, dataset.manifest["streams"])
     tips = cal["streams"]["tips"]
     scale, bias = tips["touch_scale"]["force"], tips["sa_bias"]["force"]
-    threshold = (3.8 - bias) * scale / by_kind.I_SA  # N of p at which SA starts to fire
+    threshold = (SA_RHEOBASE - bias) * scale / by_kind.I_SA  # N of p where SA starts firing
     assert 4 * np.sqrt(2) * 0.01 * 0.5 < threshold < 4 * np.sqrt(2) * 0.01 * 2  # noise 0.01 N
     # a press of 0.3 N, well under the unbiased threshold (3.8 / 30 of s_p, about 0.76 N)
     rng = np.random.default_rng(5)
