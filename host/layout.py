@@ -121,6 +121,8 @@ SENSOR_SETS = {
     "skin-force": ("skin-force",),
     "skin-accel": ("skin-accel",),
     "proprio": ("proprio",),
+    "no-skin": ("fingertip", "proprio"),  # what a hand whose skin is lost still senses
+    "no-fingertip": ("skin-force", "skin-accel", "proprio"),  # likewise its fingertip DAQ
 }
 
 

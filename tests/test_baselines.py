@@ -234,3 +234,13 @@ def test_positional_encoding():
         assert pe[1, 2 * i + 1].item() == pytest.approx(math.cos(w), abs=1e-6)
     tr = TransformerClassifier(3, 2, d_model=d, max_len=10)
     torch.testing.assert_close(tr.positions, pe)
+
+
+def test_every_sensor_set_of_the_spikes_has_its_raw_channels():
+    from neurohand.baselines.inputs import SENSOR_GROUPS
+    from neurohand.layout import SENSOR_SETS
+
+    raw_group = {"fingertip": ("stream", "fingertip"), "skin-force": ("skin", "force"),
+                 "skin-accel": ("skin", "acc"), "proprio": ("stream", "stretch")}  # fmt: skip
+    for name, groups in SENSOR_SETS.items():
+        assert SENSOR_GROUPS[name] == tuple(raw_group[g] for g in groups), name

@@ -134,14 +134,14 @@ class _Lost:
         return {}
 
 
-def _fingertip_model():
-    """An untrained SNN over the fingertip neurons, as a model file would hold it."""
+def _fingertip_model(sensors="fingertip", seed=1):
+    """An untrained SNN over the neurons of a sensor set, as a model file would hold it."""
     from neurohand.encoders.trial import input_neurons
     from neurohand.layout import select
 
     names, groups = input_neurons()
-    channels = [names[k] for k in select(groups, "fingertip")]
-    torch.manual_seed(1)
+    channels = [names[k] for k in select(groups, sensors)]
+    torch.manual_seed(seed)
     net = SpikingClassifier(len(channels), 2, hidden=(8,)).eval()
 
     class Fitted:
@@ -152,10 +152,11 @@ def _fingertip_model():
     return model, Fitted()
 
 
-def _play_grasp(runner):
-    """A grasp from 1.5 to 4.5 s on the fingertips, fed to the runner as it would arrive."""
+def _play_grasp(runner, skin=None):
+    """A grasp from 1.5 to 4.5 s on the fingertips, fed to the runner as it would arrive;
+    the skin is a source that is lost (from the start, unless one is given)."""
     runner.t0 = 0.0
-    runner.add_source("skin", _Lost())
+    runner.add_source("skin", skin or _Lost())
     t = np.arange(0, 6, 1 / 350)
     grip = np.clip(np.sin(np.pi * (t - 1.5) / 3.0), 0, None) * 4.0
     forces = np.zeros((len(t), 12))
@@ -189,6 +190,43 @@ def test_the_confidence_policy_decides_at_the_first_bin_that_reaches_it():
     assert early[0]["early"]["decision"] == ["mug", "can"][index]
     assert early[0]["early"]["confidence"] >= threshold
     np.testing.assert_array_equal(runner.trial_inputs[0], fed)  # every bin still fed
+
+
+class _LostAt:
+    """A source that stops at a time of the runner's clock."""
+
+    def __init__(self, runner, t_s):
+        self.runner, self.t_s = runner, t_s
+
+    @property
+    def lost(self):
+        return self.runner.encoder.step >= 1000 * self.t_s
+
+    def counters(self):
+        return {}
+
+
+def test_a_lost_sensors_fallback_model_takes_over_from_the_trials_start():
+    from neurohand.live.runner import LiveRunner
+
+    main_model, main = _fingertip_model("all", seed=2)  # reads the skin too
+    fallback = _fingertip_model("fingertip", seed=3)
+    reference = LiveRunner(*fallback)  # the fallback model alone on the same grasp
+    _play_grasp(reference)
+    events = []
+    runner = LiveRunner(main_model, main, fallbacks={"skin": fallback},
+                        on_event=lambda kind, info: events.append((kind, info)))  # fmt: skip
+    _play_grasp(runner, skin=_LostAt(runner, 3.0))  # mid-grasp
+    kinds = [k for k, _ in events]
+    assert kinds.count("fallback") == 1 and kinds.index("start") < kinds.index("fallback")
+    assert dict(events)["fallback"]["source"] == "skin"
+    assert 3.0 <= dict(events)["fallback"]["t"] < 3.2
+    [trial], [expected] = runner.trials, reference.trials
+    assert trial["decision"] == expected["decision"]
+    assert trial["confidence"] == pytest.approx(expected["confidence"], rel=1e-6)
+    assert trial["output_spikes"] == expected["output_spikes"] > 0
+    with pytest.raises(ValueError, match="reads 24 channels the main model does not"):
+        LiveRunner(*_fingertip_model("proprio"), fallbacks={"skin": fallback})
 
 
 def test_timeline_measures_the_time_to_a_stable_right_decision():
@@ -262,6 +300,8 @@ def test_run_sim_classifies_a_live_grasp(tmp_path_factory, capsys):
 @pytest.mark.parametrize("argv, message", [
     (["run", "--sim", "--model", "/nonexistent.pt"], "no such file"),
     (["run", "--model", "m.pt"], "one of the arguments"),
+    (["run", "--sim", "--model", "m.pt", "--fallback", "wrist=w.pt"], "SOURCE=MODEL"),
+    (["run", "--sim", "--model", "m.pt", "--fallback", "skin"], "SOURCE=MODEL"),
     (["demo", "--trials", "0"], "--trials"),
     (["demo", "--confidence", "1.5"], "--confidence"),
 ])  # fmt: skip
@@ -322,20 +362,33 @@ def test_record_rejects_a_bad_label(tmp_path, capsys):
 
 @pytest.mark.slow
 @pytest.mark.live
-@pytest.mark.parametrize("faults", ["ber=3e-5,reset_at=4,unplug=skin@5",
-                                    "ber=1e-3,reset_at=4,unplug=skin@5"])  # fmt: skip
+@pytest.mark.parametrize("faults, fallback", [
+    ("ber=3e-5,reset_at=4,unplug=skin@5", False),
+    ("ber=1e-3,reset_at=4,unplug=skin@5", False),
+    ("ber=3e-5,reset_at=4,unplug=skin@5", True),
+])  # fmt: skip
 def test_run_sim_survives_line_errors_a_reset_and_an_unplugged_sensor(
-    tmp_path_factory, capsys, faults
+    tmp_path_factory, capsys, faults, fallback
 ):
     """The second plan is the issue's harsher line: its HELLO rarely got through, and the
-    reset went unseen for 9-13 s, or for good; SESSION frames carry it now."""
+    reset went unseen for 9-13 s, or for good; SESSION frames carry it now. With a fallback
+    model trained without the skin, that model takes over when the skin is lost."""
     model = _small_model(tmp_path_factory)
+    extra = []
+    if fallback:
+        no_skin = model.parent / "no-skin.pt"
+        assert main(["train", "--data", str(model.parent / "grasps"), "--epochs", "1",
+                     "--sensors", "no-skin", "--out", str(no_skin),
+                     "--no-progress"]) == 0  # fmt: skip
+        extra = ["--fallback", "skin=%s" % no_skin]
     capsys.readouterr()
     assert main(["run", "--sim", "--model", str(model), "--trials", "2", "--json",
-                 "--faults", faults]) == 0  # fmt: skip
+                 "--faults", faults, *extra]) == 0  # fmt: skip
     events = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
     lost = [e for e in events if e["event"] == "source-lost"]
     assert [e["source"] for e in lost] == ["skin"]
+    switched = [e for e in events if e["event"] == "fallback"]
+    assert [e["source"] for e in switched] == (["skin"] if fallback else [])
     status = [e for e in events if e["event"] == "status"][-1]
     assert status["esp32"]["resets"] >= 1 and status["skin"]["lost"]
     assert status["esp32"]["crc_errors"] + status["esp32"]["frames_lost"] > 0

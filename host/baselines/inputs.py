@@ -56,6 +56,8 @@ SENSOR_GROUPS = {
     "proprio": (("stream", "stretch"),),
     "skin-temp": (("skin", "temp"),),
     "all": (("stream", "fingertip"), ("skin", "force"), ("skin", "acc"), ("stream", "stretch")),
+    "no-skin": (("stream", "fingertip"), ("stream", "stretch")),  # layout.SENSOR_SETS's
+    "no-fingertip": (("skin", "force"), ("skin", "acc"), ("stream", "stretch")),
 }
 
 

@@ -42,8 +42,38 @@ def register(subparsers):
         help="N of grip below which the release counts",
     )
     add_policy_argument(p)
+    p.add_argument("--fallback", action="append", default=[], metavar="SOURCE=MODEL",
+                   help="a model trained without a source's channels (skin or optoforce; "
+                        "`train --sensors no-skin`), which classifies once that source is "
+                        "lost; repeatable")  # fmt: skip
     p.add_argument("--json", action="store_true", help="print events as JSON lines")
     p.set_defaults(func=run)
+
+
+FALLBACK_SOURCES = ("skin", "optoforce")
+
+
+def parse_fallbacks(specs):
+    """{source: path} of --fallback SOURCE=MODEL arguments."""
+    out = {}
+    for spec in specs:
+        source, _, path = spec.partition("=")
+        if source not in FALLBACK_SOURCES or not path:
+            raise CliError("--fallback takes SOURCE=MODEL with SOURCE one of %s, not %r"
+                           % (", ".join(FALLBACK_SOURCES), spec))  # fmt: skip
+        out[source] = path
+    return out
+
+
+def load_fallbacks(paths, model):
+    """{source: (model, classifier)} of parse_fallbacks' paths, each classifying the main
+    model's classes."""
+    out = {}
+    for source, path in paths.items():
+        out[source] = load_live_model(path)
+        if list(out[source][0]["classes"]) != list(model["classes"]):
+            raise CliError("%s classifies other classes than the main model" % path)
+    return out
 
 
 def add_policy_argument(p):
@@ -161,6 +191,9 @@ class Printer:
             return "%7.2f s  (a touch, not a grasp)" % i["t"]
         if kind == "source-lost":
             return "%7.2f s  %s LOST: reported, going on without it" % (i["t"], i["source"])
+        if kind == "fallback":
+            return "%7.2f s  the model trained without the %s classifies from here" % (
+                i["t"], i["source"])  # fmt: skip
         if kind == "status":
             parts = []
             for name in ("esp32", "optoforce", "skin"):
@@ -184,17 +217,17 @@ class Printer:
 
 
 def run_live(model, classifier, ports, duration_s, printer, grip=None, stop=None, taps=(),
-             early_confidence=None):  # fmt: skip
+             early_confidence=None, fallbacks=None):  # fmt: skip
     """A LiveRunner on the given ports for duration_s (or until stop()); taps get every
-    sample (runner.taps); early_confidence: the decision policy (runner.py); returns
-    (runner, trials)."""
+    sample (runner.taps); early_confidence: the decision policy, fallbacks: the lost
+    sources' models (runner.py); returns (runner, trials)."""
     params = SegmenterParams() if grip is None else SegmenterParams(on=grip[0], off=grip[1])
     try:
         segmenter = Segmenter(params)
+        runner = LiveRunner(model, classifier, segmenter=segmenter, on_event=printer,
+                            early_confidence=early_confidence, fallbacks=fallbacks)  # fmt: skip
     except ValueError as error:
         raise CliError(str(error)) from None
-    runner = LiveRunner(model, classifier, segmenter=segmenter, on_event=printer,
-                        early_confidence=early_confidence)  # fmt: skip
     if runner.unknown_channels:
         raise CliError("the model's inputs %s are not this hand's neurons"
                        % ", ".join(runner.unknown_channels[:4]))  # fmt: skip
@@ -216,14 +249,17 @@ def run_live(model, classifier, ports, duration_s, printer, grip=None, stop=None
 def run(args):
     if args.duration is not None:
         check_positive("--duration", args.duration)
+    fallback_paths = parse_fallbacks(args.fallback)
     model, classifier = load_live_model(args.model)
+    fallbacks = load_fallbacks(fallback_paths, model)
     check_sources(args)
     check_policy(args)
     grip = (args.grip_on, args.grip_off)
     if not args.sim:
         ports = {"esp32": args.esp32, "optoforce": args.optoforce, "skin": args.skin}
         runner, trials = run_live(model, classifier, ports, args.duration, Printer(args.json),
-                                  grip, early_confidence=args.confidence)  # fmt: skip
+                                  grip, early_confidence=args.confidence,
+                                  fallbacks=fallbacks)  # fmt: skip
         _summary(trials, args.json)
         return 0
     from hil_sim.live_hand import SimulatedHand
@@ -240,7 +276,8 @@ def run(args):
         printer = Printer(args.json, truth=sim_truth(hand, link, model))
         duration = args.duration if args.duration is not None else hand.duration_s + 1.0
         runner, trials = run_live(model, classifier, link.ports, duration, printer, grip,
-                                  early_confidence=args.confidence)  # fmt: skip
+                                  early_confidence=args.confidence,
+                                  fallbacks=fallbacks)  # fmt: skip
     _summary(trials, args.json)
     return 0
 

@@ -58,3 +58,34 @@ class LiveClassifier:
         k = int(counts.argmax())
         confidence = class_confidences(counts, self.temperature)[k]
         return self.classes[k], float(confidence), int(counts.sum())
+
+
+class SubsetClassifier:
+    """A LiveClassifier fed the bins of a larger channel list (another model's inputs),
+    reading its own channels among them: the fallback that takes over when a sensor is lost
+    (runner.py), trained without that sensor's channels."""
+
+    def __init__(self, classifier, channels):
+        index = {c: k for k, c in enumerate(channels)}
+        missing = [c for c in classifier.channels if c not in index]
+        if missing:
+            raise ValueError("the fallback model reads %d channels the main model does not "
+                             "(%s, ...)" % (len(missing), missing[0]))  # fmt: skip
+        self.classifier = classifier
+        self.columns = np.array([index[c] for c in classifier.channels], dtype=np.int64)
+        self.channels = list(channels)
+        self.classes = classifier.classes
+        self.bin_ms = classifier.bin_ms
+
+    @property
+    def bins(self):
+        return self.classifier.bins
+
+    def reset(self):
+        self.classifier.reset()
+
+    def feed(self, counts):
+        self.classifier.feed(np.ascontiguousarray(counts[self.columns]))
+
+    def decision(self):
+        return self.classifier.decision()

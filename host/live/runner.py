@@ -20,7 +20,11 @@ whose decision's confidence reaches P decides the trial at once (its info's "ear
 the release only when none does. Events go to `on_event(kind, info)`: "start", "decision"
 (every decision_every_s), "early", "final", "cancel", "status" (every status_every_s: per
 source its rate and counters), "source-lost" (once per source that stops; the others go
-on).
+on), "fallback" (a lost source's fallback model takes over).
+
+`fallbacks` {source: (model, classifier)}: a model trained without that source's channels
+(its inputs a subset of the main model's), which classifies from the moment the source is
+lost, re-fed the trial in progress from its window's start, and every trial after.
 """
 
 import collections
@@ -32,7 +36,7 @@ import numpy as np
 from ..encoders.hand import HandEncoder
 from ..layout import Layout
 from .binner import Binner
-from .decision import LiveClassifier
+from .decision import LiveClassifier, SubsetClassifier
 from .segmenter import Segmenter
 
 ESP32 = "esp32"
@@ -87,10 +91,15 @@ class _NoClassifier:
 class LiveRunner:
     def __init__(self, model, classifier, segmenter=None, layout=None, period_s=0.02,
                  margin_s=0.1, history_s=3.0, decision_every_s=0.5, status_every_s=2.0,
-                 on_event=None, clock=time.monotonic, early_confidence=None):  # fmt: skip
+                 on_event=None, clock=time.monotonic, early_confidence=None,
+                 fallbacks=None):  # fmt: skip
         self.layout = layout if layout is not None else Layout()
         # model None: segment and report, classify nothing (the recorder)
         self.live = LiveClassifier(model, classifier) if model is not None else _NoClassifier()
+        self._fallbacks = {name: SubsetClassifier(LiveClassifier(*pair), self.live.channels)
+                           for name, pair in (fallbacks or {}).items()}  # fmt: skip
+        if any(f.bin_ms != self.live.bin_ms for f in self._fallbacks.values()):
+            raise ValueError("a fallback model must have the main model's bin width")
         self.segmenter = segmenter or Segmenter()
         self.period_s, self.margin_s, self.history_s = period_s, margin_s, history_s
         self.decision_every_s, self.status_every_s = decision_every_s, status_every_s
@@ -298,6 +307,17 @@ class LiveRunner:
                 self._lost.add(name)
                 self._release(name, now)
                 self.on_event("source-lost", {"source": name, "t": now})
+                if name in self._fallbacks:
+                    self._fall_back(name, now)
+
+    def _fall_back(self, name, now):
+        """The lost source's fallback classifies from now on, from the trial's start."""
+        self.live = self._fallbacks.pop(name)
+        if self.trial is not None:
+            self.live.reset()
+            for counts in self._fed:
+                self.live.feed(counts)
+        self.on_event("fallback", {"source": name, "t": now})
 
     def _release(self, name, now):
         """A lost DAQ or skin reads zero from now on: the encoder holds each sample's
