@@ -229,6 +229,22 @@ def test_a_lost_sensors_fallback_model_takes_over_from_the_trials_start():
         LiveRunner(*_fingertip_model("proprio"), fallbacks={"skin": fallback})
 
 
+def test_only_the_first_lost_source_falls_back():
+    from neurohand.live.runner import LiveRunner
+
+    events = []
+    runner = LiveRunner(*_fingertip_model("all", seed=2),
+                        fallbacks={"skin": _fingertip_model("no-skin", seed=3),
+                                   "optoforce": _fingertip_model("no-fingertip", seed=4)},
+                        on_event=lambda kind, info: events.append((kind, info)))  # fmt: skip
+    runner.add_source("skin", _Lost())
+    runner.add_source("optoforce", _Lost())
+    runner._check_sources(1.0)
+    assert [info["source"] for kind, info in events if kind == "fallback"] == ["skin"]
+    assert len(runner.live.classifier.channels) == len(_fingertip_model("no-skin")[0]
+                                                       ["inputs"]["channels"])  # fmt: skip
+
+
 def test_timeline_measures_the_time_to_a_stable_right_decision():
     from neurohand.live.timeline import Timeline, early_decision, time_to_stable
 

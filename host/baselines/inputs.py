@@ -29,7 +29,7 @@ zeros: every trial of a data set must give the same columns.
 
 import numpy as np
 
-from neurohand.layout import SKIN_ACCELERATIONS, SKIN_FORCES, SKIN_TEMPERATURES
+from neurohand.layout import SENSOR_SETS, SKIN_ACCELERATIONS, SKIN_FORCES, SKIN_TEMPERATURES
 
 from ..encoders.by_kind import encoded_streams
 
@@ -49,15 +49,17 @@ _SKIN_COLUMNS = {
 }
 
 # Each group as its parts: ("stream", name) or ("skin", quantity).
+_RAW_OF_GROUP = {  # each neuron group's raw channels: a stream, or a part of the skin's
+    "fingertip": ("stream", "fingertip"),
+    "skin-force": ("skin", "force"),
+    "skin-accel": ("skin", "acc"),
+    "proprio": ("stream", "stretch"),
+    "skin-temp": ("skin", "temp"),
+}
+# the sensor sets of the spikes (layout.SENSOR_SETS), and the skin's temperatures on their own
 SENSOR_GROUPS = {
-    "fingertip": (("stream", "fingertip"),),
-    "skin-force": (("skin", "force"),),
-    "skin-accel": (("skin", "acc"),),
-    "proprio": (("stream", "stretch"),),
-    "skin-temp": (("skin", "temp"),),
-    "all": (("stream", "fingertip"), ("skin", "force"), ("skin", "acc"), ("stream", "stretch")),
-    "no-skin": (("stream", "fingertip"), ("stream", "stretch")),  # layout.SENSOR_SETS's
-    "no-fingertip": (("skin", "force"), ("skin", "acc"), ("stream", "stretch")),
+    name: tuple(_RAW_OF_GROUP[g] for g in groups)
+    for name, groups in {**SENSOR_SETS, "skin-temp": ("skin-temp",)}.items()
 }
 
 

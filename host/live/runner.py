@@ -24,7 +24,8 @@ on), "fallback" (a lost source's fallback model takes over).
 
 `fallbacks` {source: (model, classifier)}: a model trained without that source's channels
 (its inputs a subset of the main model's), which classifies from the moment the source is
-lost, re-fed the trial in progress from its window's start, and every trial after.
+lost, re-fed the trial in progress from its window's start, and every trial after (the
+first source lost decides: no fallback is trained without two sources).
 """
 
 import collections
@@ -313,6 +314,7 @@ class LiveRunner:
     def _fall_back(self, name, now):
         """The lost source's fallback classifies from now on, from the trial's start."""
         self.live = self._fallbacks.pop(name)
+        self._fallbacks.clear()  # the others read this source: none is trained without both
         if self.trial is not None:
             self.live.reset()
             for counts in self._fed:
