@@ -25,6 +25,8 @@ from neurohand.snn import (
     reference,
     surrogate,
 )
+from neurohand.snn.loss import spike_rate
+from neurohand.training import networks
 
 IMPLS = [pytest.param(reference, id="torch"), pytest.param(kernel, id="c")]
 
@@ -459,6 +461,35 @@ def test_spike_rate_loss_by_hand():
     assert SpikeRate()(s, labels).item() == pytest.approx(0.1075)
     assert SpikeRate(reduction="mean")(s, labels).item() == pytest.approx(0.1075 / 4)
     assert predict(s).tolist() == [0, 1]
+
+
+def test_early_weighted_spike_rate_by_hand():
+    """early_weight 4 over 4 steps: w = 5, 4, 3, 2 (sum 14), so the rates are 9/14, 5/14 and
+    3/14, 12/14; the loss (9/14 - 0.5)^2 + (5/14 - 0.1)^2 + (3/14 - 0.1)^2 + (12/14 - 0.5)^2."""
+    s = torch.tensor([[[1, 1, 0, 0], [1, 0, 0, 0]], [[0, 0, 1, 0], [1, 1, 1, 0]]]).float()
+    labels = torch.tensor([0, 1])
+    rates, targets = [9 / 14, 5 / 14, 3 / 14, 12 / 14], [0.5, 0.1, 0.1, 0.5]
+    expected = sum((r - t) ** 2 for r, t in zip(rates, targets))
+    assert SpikeRate(early_weight=4)(s, labels).item() == pytest.approx(expected)
+    assert SpikeRate(early_weight=0)(s, labels).item() == pytest.approx(0.1075)  # lava-dl's
+    # the same two spikes score a higher rate early than late
+    early, late = torch.zeros(1, 1, 10), torch.zeros(1, 1, 10)
+    early[..., :2], late[..., -2:] = 1, 1
+    assert spike_rate(early, 4.0).item() > 0.2 > spike_rate(late, 4.0).item()
+    with pytest.raises(ValueError, match="early_weight must be >= 0"):
+        SpikeRate(early_weight=-1)
+
+
+def test_the_training_loss_takes_the_early_weight_of_the_settings():
+    out = (torch.rand(3, 4, 20, generator=torch.Generator().manual_seed(0)) < 0.3).float()
+    labels = torch.tensor([0, 3, 1])
+    default = networks.settings_for("snn")
+    assert default["early_weight"] == 4.0
+    assert networks.loss("snn", out, labels, default).item() == pytest.approx(
+        SpikeRate(early_weight=4.0)(out, labels).item())  # fmt: skip
+    plain = networks.settings_for("snn", {"early_weight": 0.0})
+    assert networks.loss("snn", out, labels, plain).item() == pytest.approx(
+        SpikeRate()(out, labels).item())  # fmt: skip
 
 
 # ---- streaming ------------------------------------------------------------------------

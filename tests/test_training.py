@@ -396,12 +396,15 @@ def test_fit_sets_the_input_gains_from_the_training_part_and_files_keep_them(tmp
     _, back = modelfile.load(path)
     torch.testing.assert_close(back.network_.blocks[0].synapse.input_gain, gain)
     np.testing.assert_array_equal(back.predict(X), clf.predict(X))
-    # a file written before input gains existed loads as the network it was
-    d["settings"] = {k: v for k, v in d["settings"].items() if k != "input_gain"}
+    assert back.settings_["early_weight"] == 4.0  # the loss it was trained with
+    # a file written before input gains and the early weight existed loads as what it was
+    d["settings"] = {k: v for k, v in d["settings"].items()
+                     if k not in ("input_gain", "early_weight")}  # fmt: skip
     d["state_dict"] = {k: v for k, v in d["state_dict"].items() if "input_gain" not in k}
     modelfile.save(path, d)
     _, old = modelfile.load(path)
     assert old.network_.blocks[0].synapse.input_gain is None
+    assert old.settings_["early_weight"] == 0.0
 
 
 def test_plan_covers_table_one_and_the_ablation():

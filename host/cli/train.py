@@ -16,7 +16,7 @@ from ..training.estimator import (
     SCHEDULES,
     Classifier,
 )
-from ..training.networks import LAVA_DL_SETTINGS, MODEL_KINDS
+from ..training.networks import DEFAULT_SETTINGS, LAVA_DL_SETTINGS, MODEL_KINDS
 from . import summary
 from .common import CliError, LazyBar, check_bin_ms, check_positive, output_path, print_json
 
@@ -53,6 +53,14 @@ def add_training_arguments(p):
         "bit for bit in the forward, with its surrogate gradient",
     )
     p.add_argument(
+        "--early-weight",
+        type=float,
+        metavar="A",
+        help="the SNN's loss counts a spike at the window's start 1 + A times one at its end, "
+        "for decisions that come early (%g; 0: lava-dl's SpikeRate)"
+        % DEFAULT_SETTINGS["snn"]["early_weight"],
+    )
+    p.add_argument(
         "--schedule",
         choices=SCHEDULES,
         default="cosine",
@@ -83,11 +91,23 @@ def add_training_arguments(p):
 
 def snn_settings(args):
     """The SNN settings the options ask for (None: the defaults)."""
-    if not args.lava_dl:
-        return None
-    if getattr(args, "model", "snn") != "snn":
-        raise CliError("--lava-dl is for the SNN (--model snn)")
-    return dict(LAVA_DL_SETTINGS)
+    settings = dict(LAVA_DL_SETTINGS) if args.lava_dl else {}
+    if args.early_weight is not None:
+        settings["early_weight"] = args.early_weight
+    if settings and getattr(args, "model", "snn") != "snn":
+        given = [
+            name
+            for name, on in (
+                ("--lava-dl", args.lava_dl),
+                ("--early-weight", args.early_weight is not None),
+            )
+            if on
+        ]
+        raise CliError(
+            "%s %s for the SNN (--model snn)"
+            % (" and ".join(given), "is" if len(given) == 1 else "are")
+        )
+    return settings or None
 
 
 def check_training_arguments(args):
@@ -95,6 +115,8 @@ def check_training_arguments(args):
         raise CliError("--epochs, --batch-size and --patience must be >= 1")
     if args.lr is not None:
         check_positive("--lr", args.lr)
+    if args.early_weight is not None and not args.early_weight >= 0:
+        raise CliError("--early-weight must be >= 0")
     if args.bin_ms is not None:
         check_bin_ms(args.bin_ms)
 

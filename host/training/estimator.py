@@ -166,7 +166,7 @@ class Classifier:
             device = next(self.network_.parameters()).device
             labels = torch.from_numpy(y[idx]).to(device)
             output = self.network_(X[idx].to(device))
-            batch_loss = networks.loss(self.model, output, labels)
+            batch_loss = networks.loss(self.model, output, labels, self.settings_)
             if not torch.isfinite(batch_loss):
                 raise ValueError(
                     "training diverged: the loss became %s (a lower --lr, or inputs with "

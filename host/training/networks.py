@@ -2,8 +2,9 @@
 stores), with the input layout each expects and its loss.
 
     snn           snn.SpikingClassifier, inputs (batch, channels, bins) spike counts;
-                  loss snn.SpikeRate (true rate 0.5, false rate 0.1, the paper's); predicts
-                  the output neuron with the most spikes. Settings: float neurons by
+                  loss snn.SpikeRate (true rate 0.5, false rate 0.1, the paper's; early
+                  spikes weighted, setting early_weight); predicts the output neuron with
+                  the most spikes. Settings: float neurons by
                   default; LAVA_DL_SETTINGS (fixed_point + quantize_weights) train lava-dl's
                   integer forward with its surrogate backward
     lstm          baselines.LSTMClassifier, inputs (batch, time, channels) standardised raw
@@ -34,9 +35,15 @@ from .names import MODEL_KINDS  # noqa: F401 - re-exported
 # layer's drive; gains for an equal mean drive ("mean", batch 8) took object-pose validation
 # from 0.55 to 0.87 in 12 epochs, and gains for an equal variation ("std") to 0.95
 # (docs/evaluation/snn-recipe, first and fourth rounds). A model file's true is "mean".
+#
+# The SNN's early_weight (snn/loss.py: a spike at the window's start counts 1 + a times one at
+# its end): with 4, decisions from the spike counts so far became right and stable 0.4 s
+# sooner after contact on grasps of fresh placements, at no cost to the final decision
+# (docs/evaluation/snn-recipe, tenth round); 0 is lava-dl's SpikeRate.
 DEFAULT_SETTINGS = {
     "snn": {"hidden": [128, 256, 512, 64], "neuron": dataclasses.asdict(CubaParams()),
-            "quantize_weights": False, "fixed_point": False, "input_gain": "std"},
+            "quantize_weights": False, "fixed_point": False, "input_gain": "std",
+            "early_weight": 4.0},
     "lstm": {"hidden": 128, "layers": 2, "downsample": 16},
     "transformer": {"d_model": 64, "heads": 4, "layers": 4, "feedforward": 256,
                     "dropout": 0.0, "downsample": 16},
@@ -50,7 +57,8 @@ def check_kind(kind):
 
 
 # What a setting meant before it existed: a model file written without it is rebuilt so.
-LEGACY_SETTINGS = {"snn": {"input_gain": False, "fixed_point": False}, "lstm": {},
+LEGACY_SETTINGS = {"snn": {"input_gain": False, "fixed_point": False, "early_weight": 0.0},
+                   "lstm": {},
                    "transformer": {}}  # fmt: skip
 # lava-dl's Dense block bit for bit: its integer neurons and its 8-bit weights (snn/fixed.py)
 LAVA_DL_SETTINGS = {"quantize_weights": True, "fixed_point": True}
@@ -98,13 +106,12 @@ def build(kind, n_inputs, n_classes, settings):
     )  # fmt: skip
 
 
-_SPIKE_RATE = SpikeRate()
-
-
-def loss(kind, output, labels):
-    """The kind's loss summed over the batch (SpikeRate's reduction "sum", as lava-dl)."""
+def loss(kind, output, labels, settings=None):
+    """The kind's loss summed over the batch (SpikeRate's reduction "sum", as lava-dl), with
+    the kind's full settings (the defaults if None)."""
     if kind == "snn":
-        return _SPIKE_RATE(output, labels)
+        s = settings or DEFAULT_SETTINGS["snn"]
+        return SpikeRate(early_weight=s["early_weight"])(output, labels)
     return F.cross_entropy(output, labels, reduction="sum")
 
 

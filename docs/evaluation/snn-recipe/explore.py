@@ -17,8 +17,9 @@ commit that runs it:
     input_gain      the first block's input gain rule (snn.input_gains): "std" (the
                     default since the fourth round), "mean" (the rule before it), or false
     weight_scale    initial weights times this;  weight_norm: torch weight_norm per neuron
-    true_rate, false_rate   the SpikeRate targets;  loss: "rate" | "ce" (cross-entropy on the
-                    output spike counts)
+    true_rate, false_rate   the SpikeRate targets;  early_weight: its weighting of early
+                    spikes (the package's default);  loss: "rate" | "ce" (cross-entropy on
+                    the output spike counts)
     reg_low, r_min  + reg_low B mean_i relu(r_min - r_i): a floor on each hidden neuron's rate
     dropout         on the hidden blocks' spikes;  aug_drop: each input spike deleted with
                     this probability;  aug_shift: each sample shifted by up to this many bins
@@ -92,7 +93,10 @@ class Variant:
         self.aug_drop = cfg.pop("aug_drop", 0.0)
         self.aug_shift = cfg.pop("aug_shift", 0)
         self.loss_kind = cfg.pop("loss", "rate")
-        self.rate_loss = SpikeRate(cfg.pop("true_rate", 0.5), cfg.pop("false_rate", 0.1))
+        self.rate_loss = SpikeRate(
+            cfg.pop("true_rate", 0.5), cfg.pop("false_rate", 0.1),
+            early_weight=cfg.pop("early_weight", networks.DEFAULT_SETTINGS["snn"]["early_weight"]),
+        )  # fmt: skip
         self.reg_low, self.r_min = cfg.pop("reg_low", 0.0), cfg.pop("r_min", 0.02)
         self.delays, self.delay_init = cfg.pop("delays", 0), cfg.pop("delay_init", 0.0)
         self.hidden = []
@@ -160,7 +164,7 @@ class Variant:
         if module.training:
             self.hidden.append(output)
 
-    def loss(self, kind, output, labels):
+    def loss(self, kind, output, labels, settings=None):
         if self.loss_kind == "ce":
             return F.cross_entropy(output.sum(-1), labels, reduction="sum")
         total = self.rate_loss(output, labels)
