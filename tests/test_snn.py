@@ -483,12 +483,11 @@ def test_early_weighted_spike_rate_by_hand():
 def test_the_training_loss_takes_the_early_weight_of_the_settings():
     out = (torch.rand(3, 4, 20, generator=torch.Generator().manual_seed(0)) < 0.3).float()
     labels = torch.tensor([0, 3, 1])
-    default = networks.settings_for("snn")
-    assert default["early_weight"] == 4.0
-    assert networks.loss("snn", out, labels, default).item() == pytest.approx(
+    early = networks.settings_for("snn", {"early_weight": 4.0})
+    assert networks.loss("snn", out, labels, early).item() == pytest.approx(
         SpikeRate(early_weight=4.0)(out, labels).item())  # fmt: skip
-    plain = networks.settings_for("snn", {"early_weight": 0.0})
-    assert networks.loss("snn", out, labels, plain).item() == pytest.approx(
+    assert networks.settings_for("snn")["early_weight"] == 0.0  # the paper's loss by default
+    assert networks.loss("snn", out, labels).item() == pytest.approx(
         SpikeRate()(out, labels).item())  # fmt: skip
 
 

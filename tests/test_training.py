@@ -381,7 +381,8 @@ def test_input_gain_is_folded_into_the_first_weights_and_streams():
 def test_fit_sets_the_input_gains_from_the_training_part_and_files_keep_them(tmp_path):
     X, y = _separable()
     X[:, 5] += 3.0  # a channel that always fires
-    clf = Classifier("snn", epochs=2, settings=TINY_SNN, val_fraction=0.25).fit(X, y)
+    settings = dict(TINY_SNN, early_weight=2.0)
+    clf = Classifier("snn", epochs=2, settings=settings, val_fraction=0.25).fit(X, y)
     assert clf.batch_size_ == 8 and clf.settings_["input_gain"] == "std"
     gain = clf.network_.blocks[0].synapse.input_gain
     X_train = clf._split(X, y)[0]
@@ -396,7 +397,7 @@ def test_fit_sets_the_input_gains_from_the_training_part_and_files_keep_them(tmp
     _, back = modelfile.load(path)
     torch.testing.assert_close(back.network_.blocks[0].synapse.input_gain, gain)
     np.testing.assert_array_equal(back.predict(X), clf.predict(X))
-    assert back.settings_["early_weight"] == 4.0  # the loss it was trained with
+    assert back.settings_["early_weight"] == 2.0  # the loss it was trained with
     # a file written before input gains and the early weight existed loads as what it was
     d["settings"] = {k: v for k, v in d["settings"].items()
                      if k not in ("input_gain", "early_weight")}  # fmt: skip

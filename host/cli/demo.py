@@ -5,7 +5,8 @@
    sessions that put the objects down afresh let the model meet new placements, as a user
    records over several sittings),
 2. encodes it and trains the spiking classifier on the object task (--epochs, the default
-   budget of training), with calibrated confidences,
+   budget of training), with calibrated confidences and early output spikes weighted in
+   its loss (--early-weight),
 3. plays --trials fresh simulated grasps live, in real time, through the real firmware in
    the MicroPython unix port and the emulated fingertip DAQ and skin, classifying each as
    it unfolds, exactly as `neurohand run --sim` does (--confidence: decide as soon as the
@@ -40,6 +41,10 @@ from .run import Printer, add_policy_argument, check_policy, decided, run_live, 
 
 TASK = "object"
 BIN_MS = 40.0
+# Early output spikes weighted in the loss (snn/loss.py): on grasps of fresh placements its
+# decisions were right and stable 0.4 s sooner after contact, and as often right
+# (docs/evaluation/snn-recipe, tenth round); Table I keeps the paper's loss.
+LIVE_EARLY_WEIGHT = 4.0
 
 
 def register(subparsers):
@@ -59,6 +64,14 @@ def register(subparsers):
     p.add_argument("--sessions", type=int, default=3,
                    help="placement sessions of the training set (3: 1260 trials)")  # fmt: skip
     p.add_argument("--epochs", type=int, default=DEFAULT_EPOCHS)
+    p.add_argument(
+        "--early-weight",
+        type=float,
+        default=LIVE_EARLY_WEIGHT,
+        metavar="A",
+        help="the SNN's loss counts a spike at the window's start 1 + A times one at its end, "
+        "so that live decisions come early (%g; 0: the paper's loss)" % LIVE_EARLY_WEIGHT,
+    )
     p.add_argument("--trials", type=int, default=14, help="live grasps (14)")
     p.add_argument("--seed", type=int, default=11)
     add_policy_argument(p)
@@ -94,7 +107,8 @@ def _train(args, folder, model_path):
     _say(args, "encoding and training the SNN (%d epochs) ..." % args.epochs)
     source = Source(folder)
     inputs = source.spikes(TASK, "all", BIN_MS)
-    classifier = Classifier("snn", epochs=args.epochs, seed=args.seed, patience=args.epochs)
+    classifier = Classifier("snn", epochs=args.epochs, seed=args.seed, patience=args.epochs,
+                            settings={"early_weight": args.early_weight})  # fmt: skip
     classifier.fit(inputs.X, inputs.y, n_classes=len(inputs.classes))
     model = modelfile.to_dict(classifier, inputs.classes, TASK, inputs.spec, inputs.channels)
     modelfile.save(model_path, model)
@@ -106,6 +120,8 @@ def _train(args, folder, model_path):
 def run(args):
     if args.train_per_pose < 2 or args.epochs < 1 or args.trials < 1 or args.sessions < 1:
         raise CliError("--train-per-pose must be >= 2, --epochs, --sessions and --trials >= 1")
+    if not args.early_weight >= 0:
+        raise CliError("--early-weight must be >= 0")
     check_policy(args)
     from hil_sim.live_hand import SimulatedHand
     from hil_sim.live_run import SimulatedHandLink

@@ -37,13 +37,14 @@ from .names import MODEL_KINDS  # noqa: F401 - re-exported
 # (docs/evaluation/snn-recipe, first and fourth rounds). A model file's true is "mean".
 #
 # The SNN's early_weight (snn/loss.py: a spike at the window's start counts 1 + a times one at
-# its end): with 4, decisions from the spike counts so far became right and stable 0.4 s
-# sooner after contact on grasps of fresh placements, at no cost to the final decision
-# (docs/evaluation/snn-recipe, tenth round); 0 is lava-dl's SpikeRate.
+# its end; 0 is lava-dl's SpikeRate, the default): for a model that decides live. With 4 its
+# decisions from the spike counts so far were right and stable 0.4 s sooner after contact on
+# grasps of fresh placements, at no cost there, but Table I's random splits lost 0.3-3.4
+# points (docs/evaluation/snn-recipe, tenth round), so only the live demo trains with it.
 DEFAULT_SETTINGS = {
     "snn": {"hidden": [128, 256, 512, 64], "neuron": dataclasses.asdict(CubaParams()),
             "quantize_weights": False, "fixed_point": False, "input_gain": "std",
-            "early_weight": 4.0},
+            "early_weight": 0.0},
     "lstm": {"hidden": 128, "layers": 2, "downsample": 16},
     "transformer": {"d_model": 64, "heads": 4, "layers": 4, "feedforward": 256,
                     "dropout": 0.0, "downsample": 16},
