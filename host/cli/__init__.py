@@ -14,6 +14,7 @@ import threading
 
 from .. import __version__
 from ..atomicfile import WriteError
+from ..heap import keep_freed_memory
 from .common import CliError
 
 # command name -> (its module, its line in the help), in the order of the help
@@ -43,6 +44,10 @@ COMMANDS = {
     "demo": ("demo", "the simulated hand end to end: simulate, train, classify live"),
     "record": ("record", "record labelled grasps into a dataset"),
 }
+
+# Commands that train or run the SNN on whole trials: their processes keep freed memory for
+# reuse (heap.py: its whole-sequence tensors are not faulted in again at every step).
+BATCH_SNN_COMMANDS = ("train", "evaluate", "test", "demo", "bench")
 
 
 def summary(name):
@@ -80,6 +85,8 @@ def main(argv=None):
     if args.command is None:
         parser.print_help()
         return 2
+    if args.command in BATCH_SNN_COMMANDS:
+        keep_freed_memory()
     previous = _sigterm_as_interrupt()
     try:
         return args.func(args) or 0

@@ -32,6 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..heap import keep_freed_memory
 from .data import Inputs
 from .runs import run_job
 
@@ -185,6 +186,7 @@ def _die_with_parent():
 def _worker(todo, results, threads, folder):
     _die_with_parent()
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
+    keep_freed_memory()
     import torch
 
     torch.set_num_threads(threads)
@@ -315,5 +317,6 @@ def _put_inputs(ray, keys, inputs_of):
 def _ray_run(job, X, rest, threads):
     """A Ray task: run_job on the inputs reassembled (Ray resolves X, a top-level argument,
     from the node's object store without copying)."""
+    keep_freed_memory()
     inputs = Inputs(X, rest.y, rest.classes, rest.channels, rest.spec)
     return run_job(job, inputs, threads)
