@@ -57,7 +57,7 @@ def add_training_arguments(p):
         type=float,
         metavar="A",
         help="the SNN's loss counts a spike at the window's start 1 + A times one at its end, "
-        "for decisions that come early (%g; 0: lava-dl's SpikeRate)"
+        "for a model that decides live (the demo's: 4); default %g, lava-dl's SpikeRate"
         % DEFAULT_SETTINGS["snn"]["early_weight"],
     )
     p.add_argument(
