@@ -3,8 +3,8 @@ stores), with the input layout each expects and its loss.
 
     snn           snn.SpikingClassifier, inputs (batch, channels, bins) spike counts;
                   loss snn.SpikeRate (true rate 0.5, false rate 0.1, the paper's; early
-                  spikes weighted, setting early_weight); predicts the output neuron with
-                  the most spikes. Settings: float neurons by
+                  spikes weighted more where the setting early_weight is above 0); predicts
+                  the output neuron with the most spikes. Settings: float neurons by
                   default; LAVA_DL_SETTINGS (fixed_point + quantize_weights) train lava-dl's
                   integer forward with its surrogate backward
     lstm          baselines.LSTMClassifier, inputs (batch, time, channels) standardised raw
