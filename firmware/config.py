@@ -57,12 +57,15 @@ SEED = None  # None: a fresh seed at each boot; an int makes the spike trains re
 BOOT_GRACE_MS = 1500  # window after reset in which Ctrl-C stops main.py (for mpremote)
 
 # Muscle-spindle encoder (Prochazka-type rate model, see spindle.py), in the units of the
-# protocol's encoder parameters (shared_protocol.constants.ENCODER_PARAM_NAMES).
+# protocol's encoder parameters (shared_protocol.constants.ENCODER_PARAM_NAMES). No resting
+# discharge: a relaxed human extensor's afferents are silent until the flexing finger
+# stretches the muscle and recruits them ([spindle-recruitment] in docs/references.md); the
+# model's 50 and 80 imp/s bases are those of afferents recorded in walking cats ([spindle]).
 SPINDLE = {
-    "ia_base_hz": 50.0,
+    "ia_base_hz": 0.0,
     "ia_length_hz_per_mm": 2.0,
     "ia_velocity_gain": 4.3,
-    "ii_base_hz": 80.0,
+    "ii_base_hz": 0.0,
     "ii_length_hz_per_mm": 13.5,
     "fusimotor": 0.0,
     "excursion_mm": 20.0,

@@ -12,7 +12,8 @@ spindle encoder, the spike windows, framing and the (discarded) serial write. Th
 debug spike log is off, as on a real hand. `time` prints one JSON line: microseconds per
 step, heap growth after a collection, and bytes allocated per step with the collector off.
 `digest` prints the SHA-256 of every byte the device writes over N steps (the world's seed
-fixes the spike trains): the same digest is the same bytes on the wire.
+fixes the spike trains): the same digest is the same bytes on the wire. It runs with the
+spindle resting rates the recorded digests had (DIGEST_BASES_HZ).
 """
 
 import gc
@@ -164,7 +165,13 @@ def timed(n, rate_mhz):
     }
 
 
+# The spindles' resting rates the wire digests (tests/test_firmware.py) were recorded with,
+# before config.SPINDLE's became 0: they check the firmware's code, not its defaults.
+DIGEST_BASES_HZ = {"ia_base_hz": 50.0, "ii_base_hz": 80.0}
+
+
 def digest(n, rate_mhz):
+    config.SPINDLE = dict(config.SPINDLE, **DIGEST_BASES_HZ)
     link = HashLink()
     device, _ = build(rate_mhz, link)
     for _ in range(n):
