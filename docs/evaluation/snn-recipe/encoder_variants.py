@@ -26,6 +26,11 @@ default), so that they mean what the rounds measured.
     gamma16   the spindle afferents' Poisson draws replaced by a gamma renewal process of
               order 16 (the same rates; interspike intervals with a coefficient of
               variation of 0.25 in place of 1)
+    rest      the spindles with the resting discharge they had before the eleventh round
+              (Ia 50, II 80 imp/s at the rest length: REST_HZ); `antagonist-rest` both
+
+The rounds before the eleventh ran with those resting rates, which were the package's then:
+`rest` reproduces their `base`, `antagonist-rest` their `antagonist`.
 """
 
 import sys
@@ -105,7 +110,13 @@ def use_gamma_intervals(order):
     module.draw_exp = lambda: max(1, sum(draw_exp() for _ in range(order)) // order)
 
 
+REST_HZ = {"ia_base_hz": 50.0, "ii_base_hz": 80.0}
+
+
 def main(variant, folder, out):
+    if variant.endswith("rest"):
+        spindle_encoding.DEFAULT_PARAMS.update(REST_HZ)
+        variant = variant[: -len("rest")].rstrip("-") or "base"
     if variant == "gamma16":
         use_gamma_intervals(16)
     else:
@@ -125,6 +136,8 @@ if __name__ == "__main__":
         "pop4",
         "antagonist",
         "gamma16",
+        "rest",
+        "antagonist-rest",
     ):
         raise SystemExit(__doc__)
     main(*sys.argv[1:4])
