@@ -19,6 +19,7 @@ from neurohand.encoders.differentiator import (
 from neurohand.encoders.exp64 import exp64
 from neurohand.encoders.hand import HandEncoder, encode_trial
 from neurohand.encoders.izhikevich import RA, SA, Population, simulate, simulate_reference
+from neurohand.encoders.spindle import DEFAULT_PARAMS, encode_stretch
 from neurohand.layout import Layout
 
 
@@ -474,3 +475,16 @@ def test_c_currents_are_the_numpy_currents_bit_for_bit(seed):
                 ref = numpy_source.currents(times, values)
             assert c.dtype == ref.dtype == np.float32 and c.shape == ref.shape
             assert np.array_equal(c.view(np.uint32), ref.view(np.uint32))
+
+
+def test_spindles_are_silent_at_rest_and_recruited_by_stretch():
+    """No resting discharge (firmware/config.py): an open, still finger's spindles fire
+    nothing; held at half its length, Ia and II fire at the model's length rates."""
+    t = np.arange(0, 4, 1 / 150)
+    neuron, _ = encode_stretch(t, np.zeros((len(t), 1)), seed=1)
+    assert len(neuron) == 0
+    neuron, _ = encode_stretch(t, np.full((len(t), 1), 0.5), seed=1)
+    stretch_mm = 0.5 * DEFAULT_PARAMS["excursion_mm"]
+    for afferent, kind in ((0, "ia"), (1, "ii")):
+        expected = DEFAULT_PARAMS[kind + "_length_hz_per_mm"] * stretch_mm * (t[-1] - t[0])
+        assert abs(np.sum(neuron == afferent) - expected) < 4 * math.sqrt(expected)
