@@ -150,7 +150,11 @@ def test_a_stuck_bus_is_clocked_free():
     assert sorted(r["sensor_faults_reported"]) == ["index", "little", "middle", "ring", "thumb"]
     assert r["spikes_received"] == r["spikes_emitted"] > 0
     assert r["spikes_misattributed"] == 0
-    assert all(n > 50 for n in r["spikes_per_sensor_last_second"].values())
+    # A faulted sensor's afferents are silent; back, each fires as in the same world without
+    # the fault (spindles have no resting discharge, so the clean run is the yardstick).
+    clean = run_hil(duration=6, seed=14)["spikes_per_sensor_last_second"]
+    for sensor, n in r["spikes_per_sensor_last_second"].items():
+        assert n > 0 and n >= clean[sensor] / 2, (sensor, n, clean[sensor])
 
 
 def test_an_overloaded_device_reports_the_samples_it_missed():
