@@ -126,6 +126,27 @@ SENSOR_SETS = {
 }
 
 
+# The hand's sensors that can be lost live (a DAQ or skin adapter unplugged: live/runner.py),
+# by the runner's source names, and the neuron groups each feeds.
+LIVE_SOURCES = {"skin": ("skin-force", "skin-accel", "skin-temp"), "optoforce": ("fingertip",)}
+
+
+def source_columns(groups, names):
+    """Per name, the indices in a list of group names of what that source feeds: a live
+    source (LIVE_SOURCES) or a group itself (another hand's stream); ValueError for a name
+    that feeds none of them."""
+    out = []
+    for name in names:
+        wanted = LIVE_SOURCES.get(name, (name,))
+        columns = [k for k, g in enumerate(groups) if g in wanted]
+        if not columns:
+            known = list(LIVE_SOURCES) + [g for g in dict.fromkeys(groups)]
+            raise ValueError("no inputs of source %r (these inputs have %s)"
+                             % (name, ", ".join(dict.fromkeys(known))))  # fmt: skip
+        out.append(columns)
+    return out
+
+
 def select(groups, sensors):
     """Indices of the neurons of a sensor set (SENSOR_SETS key) in a list of group names."""
     try:

@@ -204,6 +204,57 @@ def test_fit_is_reproducible_with_a_seed():
         assert torch.equal(pa, pb)
 
 
+def test_sensor_dropout_silences_whole_sources_of_some_training_samples(monkeypatch):
+    X, y = _separable(n_per_class=16, channels=6)
+    X[:, 3:] = X[:, :3]  # two sources, columns 0-2 and 3-5, each carries the class
+    sources = ([0, 1, 2], [3, 4, 5])
+    seen = []  # the batches the network trains on
+    build = networks.build
+
+    def build_and_watch(*args):
+        network = build(*args)
+        network.register_forward_pre_hook(
+            lambda module, inputs: seen.append(inputs[0].clone()) if module.training else None
+        )
+        return network
+
+    monkeypatch.setattr(networks, "build", build_and_watch)
+    clf = Classifier("snn", epochs=20, learning_rate=1e-2, val_fraction=0.0, batch_size=8,
+                     settings=TINY_SNN, source_dropout=0.5, sources=sources).fit(X, y)  # fmt: skip
+    rows = torch.cat(seen)
+    silent = [rows[:, c].sum(dim=(1, 2)) == 0 for c in sources]
+    assert silent[0].any() and silent[1].any()
+    assert not (silent[0] & silent[1]).any()  # one source at a time
+    assert 0.35 < float((silent[0] | silent[1]).float().mean()) < 0.65
+    trials = {tuple(r.flatten().tolist()) for r in torch.from_numpy(X)}
+    assert all(tuple(r.flatten().tolist()) in trials for r in rows[~(silent[0] | silent[1])])
+    assert np.array_equal(X[:, 3:], X[:, :3])  # the caller's data untouched
+    for columns in sources:  # so trained, it classifies with either source silenced
+        silenced = X.copy()
+        silenced[:, columns] = 0
+        assert clf.score(silenced, y) >= 0.9
+
+
+def test_sensor_dropout_off_trains_as_without_it():
+    X, y = _separable()
+    a = Classifier("snn", epochs=2, settings=TINY_SNN, seed=3).fit(X, y)
+    b = Classifier("snn", epochs=2, settings=TINY_SNN, seed=3, sources=([0, 1],)).fit(X, y)
+    for pa, pb in zip(a.network_.parameters(), b.network_.parameters()):
+        assert torch.equal(pa, pb)
+
+
+@pytest.mark.parametrize("options, message", [
+    ({"source_dropout": 1.0, "sources": ([0],)}, "source_dropout must be in"),
+    ({"source_dropout": 0.2}, "needs the sources' input columns"),
+    ({"source_dropout": 0.2, "sources": ([0, 9],)}, "must lie in 0..5"),
+    ({"model": "lstm", "source_dropout": 0.2, "sources": ([0],)}, "is for the SNN"),
+])  # fmt: skip
+def test_bad_sensor_dropout_arguments(options, message):
+    X, y = _separable()
+    with pytest.raises(ValueError, match=message):
+        Classifier(**{"model": "snn", "epochs": 1, "settings": TINY_SNN, **options}).fit(X, y)
+
+
 @pytest.mark.parametrize("kind", ["lstm", "transformer"])
 def test_baselines_learn_and_standardise_on_the_training_part(kind):
     X, y = _separable(channels=4, steps=64)
@@ -540,6 +591,23 @@ def test_encode_then_train_from_the_spike_file(grasps, tmp_path, capsys):
     d, _ = modelfile.load(model)
     assert d["inputs"]["input"] == "spikes-time-major"
     assert d["n_classes"] == 6 and d["classes"][0] == "banana/lateral_front"  # the classes present
+    # sensor dropout: the live sources' channels by default, another's by name; recorded
+    model = tmp_path / "snn.pt"
+    for sources, silenced in ((None, ["skin", "optoforce"]), ("proprio", ["proprio"])):
+        extra = ["--dropout-sources", sources] if sources else []
+        assert main(["train", "--data", str(spikes), "--epochs", "1", "--out", str(model),
+                     "--sensor-dropout", "0.3", "--no-progress", *extra]) == 0  # fmt: skip
+        d, _ = modelfile.load(model)
+        assert d["training"]["sensor_dropout"] == 0.3
+        names = d["inputs"]["channels"]
+        by_source = [{names[k].split(".")[0] for k in c} for c in d["training"]["dropout_inputs"]]
+        expected = {"skin": {"cell%d" % i for i in range(1, 8)},
+                    "optoforce": {"thumb", "index", "middle", "ring"},
+                    "proprio": {"stretch%d" % i for i in range(5)}}  # fmt: skip
+        assert by_source == [expected[s] for s in silenced]
+    assert main(["train", "--data", str(spikes), "--out", str(model), "--sensor-dropout", "0.3",
+                 "--dropout-sources", "palm", "--no-progress"]) == 2  # fmt: skip
+    assert "no inputs of source 'palm'" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("argv, message", [
@@ -552,6 +620,13 @@ def test_encode_then_train_from_the_spike_file(grasps, tmp_path, capsys):
     (["train", "--data", "/nonexistent", "--out", "m.pt", "--bin-ms", "1e9"], "--bin-ms must"),
     (["train", "--data", "/nonexistent", "--out", "m.pt", "--bin-ms", "0.001"], "--bin-ms must"),
     (["encode", "--data", "/nonexistent", "--out", "s.npz", "--bin-ms", "inf"], "--bin-ms must"),
+    (["train", "--data", "/nonexistent", "--out", "m.pt", "--sensor-dropout", "1"],
+     "--sensor-dropout must be in [0, 1)"),
+    (["train", "--data", "/nonexistent", "--out", "m.pt", "--dropout-sources", "skin"],
+     "--dropout-sources needs --sensor-dropout"),
+    (["train", "--data", "/nonexistent", "--out", "m.pt", "--model", "lstm",
+      "--sensor-dropout", "0.2"], "--sensor-dropout is for the SNN"),
+    (["demo", "--sensor-dropout", "-0.1"], "--sensor-dropout must be in [0, 1)"),
 ])  # fmt: skip
 def test_user_mistakes_are_one_clear_line(argv, message, capsys):
     assert main(argv) == 2

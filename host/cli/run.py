@@ -10,6 +10,7 @@ import json
 import os
 import sys
 
+from ..layout import LIVE_SOURCES
 from ..link.serial_link import PortError
 from ..live.runner import LiveRunner
 from ..live.segmenter import Segmenter, SegmenterParams
@@ -50,7 +51,7 @@ def register(subparsers):
     p.set_defaults(func=run)
 
 
-FALLBACK_SOURCES = ("skin", "optoforce")
+FALLBACK_SOURCES = tuple(LIVE_SOURCES)
 
 
 def parse_fallbacks(specs):

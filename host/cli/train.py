@@ -5,7 +5,7 @@ best epoch (MODEL is rewritten atomically, so an interrupted run leaves the best
 from tqdm import tqdm
 
 from ..dataset import DatasetError
-from ..layout import SENSOR_SETS
+from ..layout import LIVE_SOURCES, SENSOR_SETS, source_columns
 from ..training import modelfile
 from ..training.data import DEFAULT_BIN_MS, TASKS, Source
 from ..training.estimator import (
@@ -130,6 +130,49 @@ def open_source(args, progress, bar=None):
         raise CliError(str(error)) from None
 
 
+def add_sensor_dropout_arguments(p, default=0.0):
+    """Sensor dropout (training/estimator.py): what train and demo share."""
+    p.add_argument("--sensor-dropout", type=float, default=default, metavar="P",
+                   help="silence one source's inputs in a share P of the training samples, so "
+                        "that the SNN keeps classifying when a sensor is lost (%g; 0: off)"
+                        % default)  # fmt: skip
+    p.add_argument("--dropout-sources", metavar="NAMES", default=None,
+                   help="the sources --sensor-dropout silences, comma-separated: %s or another "
+                        "hand's streams (default: those of %s the inputs have)"
+                        % (", ".join(LIVE_SOURCES), ", ".join(LIVE_SOURCES)))  # fmt: skip
+
+
+def check_sensor_dropout(args):
+    """The options on their own, before any work."""
+    if not 0 <= args.sensor_dropout < 1:
+        raise CliError("--sensor-dropout must be in [0, 1)")
+    if args.dropout_sources is not None and not args.sensor_dropout:
+        raise CliError("--dropout-sources needs --sensor-dropout P > 0")
+    if args.sensor_dropout and getattr(args, "model", "snn") != "snn":
+        raise CliError("--sensor-dropout is for the SNN (--model snn)")
+
+
+def sensor_dropout(args, inputs):
+    """(probability, the sources' input columns) of the options, checked against inputs."""
+    p = args.sensor_dropout
+    if not p:
+        return 0.0, ()
+    if args.dropout_sources is not None:
+        names = [n.strip() for n in args.dropout_sources.split(",") if n.strip()]
+    else:
+        names = [n for n, groups in LIVE_SOURCES.items() if set(groups) & set(inputs.groups)]
+    if not names:
+        groups = ", ".join(dict.fromkeys(inputs.groups))
+        raise CliError(
+            "--sensor-dropout: these inputs have none of %s; name their sources "
+            "with --dropout-sources (%s)" % (", ".join(LIVE_SOURCES), groups)
+        )
+    try:
+        return p, tuple(source_columns(inputs.groups, names))
+    except ValueError as error:
+        raise CliError("--dropout-sources: %s" % error) from None
+
+
 def register(subparsers):
     p = subparsers.add_parser("train", help=summary("train"),
                               description=__doc__)  # fmt: skip
@@ -145,6 +188,7 @@ def register(subparsers):
         default=0.15,
         help="stratified part of the data held out for early stopping (0.15)",
     )
+    add_sensor_dropout_arguments(p)
     p.add_argument("--out", required=True, metavar="MODEL", help="the model file to write")
     p.add_argument("--json", action="store_true", help="print a JSON summary")
     p.set_defaults(func=run)
@@ -152,6 +196,7 @@ def register(subparsers):
 
 def run(args):
     check_training_arguments(args)
+    check_sensor_dropout(args)
     output_path(args.out)
     if not 0 <= args.val_fraction < 1:
         raise CliError("--val-fraction must be in [0, 1)")
@@ -163,6 +208,7 @@ def run(args):
         inputs = source.inputs(args.model, args.task, args.sensors, bin_ms)
     except DatasetError as error:
         raise CliError(str(error)) from None
+    dropout, dropout_columns = sensor_dropout(args, inputs)
 
     def save(classifier):
         modelfile.save(args.out, modelfile.to_dict(classifier, inputs.classes, args.task,
@@ -179,7 +225,8 @@ def run(args):
                             batch_size=args.batch_size, val_fraction=args.val_fraction,
                             patience=args.patience, seed=args.seed, progress=on_epoch,
                             checkpoint=save, device=args.device, schedule=args.schedule,
-                            settings=snn_settings(args))  # fmt: skip
+                            settings=snn_settings(args), source_dropout=dropout,
+                            sources=dropout_columns)  # fmt: skip
     try:
         classifier.fit(inputs.X, inputs.y, n_classes=len(inputs.classes))
         save(classifier)  # the best epoch's weights again, now with the calibrated temperature

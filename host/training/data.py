@@ -17,7 +17,7 @@ Tasks name label sets: "object" (14 YCB objects) and "object-pose" (37 object-po
 Sensor sets: layout.SENSOR_SETS ("all" leaves the temperatures out).
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -45,6 +45,7 @@ class Inputs:
     classes: list  # class names
     channels: list  # input channel names, in X's channel order
     spec: dict  # how X was made: what a model file records to rebuild it
+    groups: list = field(default_factory=list)  # each channel's neuron group (spikes only)
 
 
 def label_kind(task):
@@ -140,7 +141,8 @@ class Source:
         spec = {"input": kind, "sensors": sensors, "bin_ms": t.bin_ms, "bins": X.shape[2]}
         if t.meta.get("encoding") is not None:  # how another hand's streams were encoded
             spec["encoding"] = t.meta["encoding"]
-        return Inputs(X, ids[keep], names, [t.channels[k] for k in channels], spec)
+        return Inputs(X, ids[keep], names, [t.channels[k] for k in channels], spec,
+                      [t.groups[k] for k in channels])  # fmt: skip
 
     def _no_spikes(self, sensors):
         """Why training would learn nothing: the inputs hold no spike at all."""

@@ -13,6 +13,14 @@ standardiser and the SNN's input gains are fitted on the training part only.
 Inputs X are numpy float32: (samples, channels, bins) spike counts for the SNN, (samples,
 time, channels) raw values for the baselines (data.py prepares both). Everything is seeded:
 the split, the initial weights, the batch order.
+
+Sensor dropout for the SNN (`source_dropout` p > 0, with `sources` the input columns of each sensor
+that can fail live): in every training batch each sample, with probability p, has one of
+the sources (drawn uniformly) silenced for its whole trial, its inputs set to 0: what a
+lost sensor gives the network live (the encoders read zero force, so its receptors stay
+silent). So one model keeps classifying when a sensor is unplugged, without a fallback
+model (modality dropout: Neverova et al., IEEE TPAMI 38, 2016, `[moddrop]` in
+docs/references.md). Validation, calibration and the input gains use the inputs as they are.
 """
 
 import copy
@@ -40,7 +48,8 @@ DEFAULT_PATIENCE = 4
 class Classifier:
     def __init__(self, model="snn", epochs=DEFAULT_EPOCHS, learning_rate=None, batch_size=None,
                  val_fraction=0.15, patience=DEFAULT_PATIENCE, seed=0, settings=None, progress=None,
-                 checkpoint=None, device="cpu", schedule="cosine"):  # fmt: skip
+                 checkpoint=None, device="cpu", schedule="cosine", source_dropout=0.0,
+                 sources=()):  # fmt: skip
         self.model = model
         self.epochs = epochs
         self.learning_rate = learning_rate
@@ -53,6 +62,8 @@ class Classifier:
         self.checkpoint = checkpoint
         self.device = device
         self.schedule = schedule
+        self.source_dropout = source_dropout
+        self.sources = sources
 
     # -- fitting --------------------------------------------------------------------------
 
@@ -64,6 +75,12 @@ class Classifier:
             raise ValueError("schedule must be one of %s" % ", ".join(SCHEDULES))
         if not 0 <= self.val_fraction < 1:
             raise ValueError("val_fraction must be in [0, 1)")
+        if not 0 <= self.source_dropout < 1:
+            raise ValueError("source_dropout must be in [0, 1)")
+        if self.source_dropout and self.model != "snn":
+            raise ValueError("source_dropout is for the SNN, whose lost sensor reads 0 spikes")
+        if self.source_dropout and not any(len(c) for c in self.sources):
+            raise ValueError("source_dropout needs the sources' input columns (sources)")
         if self.device not in ("cpu", "cuda", "auto"):
             raise ValueError("device must be 'cpu', 'cuda' or 'auto'")
         if self.device == "cuda" and not torch.cuda.is_available():
@@ -81,6 +98,7 @@ class Classifier:
         y = np.asarray(y, dtype=np.int64)
         if X.ndim != 3 or len(X) != len(y):
             raise ValueError("X must be (samples, ., .) with one label per sample")
+        self._check_sources(X)
         if len(np.unique(y)) < 2:
             raise ValueError("training needs samples of at least two classes")
         self.n_classes_ = int(n_classes if n_classes is not None else y.max() + 1)
@@ -135,6 +153,25 @@ class Classifier:
         self.temperature_ = calibration.fit_temperature(scores, y_cal)
         return self
 
+    def _check_sources(self, X):
+        width = X.shape[1]
+        for columns in self.sources:
+            if len(columns) and (min(columns) < 0 or max(columns) >= width):
+                raise ValueError("a source's input columns must lie in 0..%d" % (width - 1))
+
+    def _drop_sources(self, batch, generator):
+        """The batch with, per sample with probability source_dropout, one source's input
+        columns set to 0 (a copy; the training tensor stays as it is)."""
+        sources = [np.asarray(c, dtype=np.int64) for c in self.sources if len(c)]
+        dropped = generator.random(len(batch)) < self.source_dropout
+        which = generator.integers(len(sources), size=len(batch))
+        if not dropped.any():
+            return batch
+        batch = batch.clone()
+        for k in np.flatnonzero(dropped):
+            batch[k, torch.from_numpy(sources[which[k]])] = 0.0
+        return batch
+
     def _rate_factor(self, epoch):
         """The learning rate of epoch (0-based) relative to the initial one."""
         if self.schedule == "constant":
@@ -165,7 +202,10 @@ class Classifier:
             idx = order[start : start + self.batch_size_]
             device = next(self.network_.parameters()).device
             labels = torch.from_numpy(y[idx]).to(device)
-            output = self.network_(X[idx].to(device))
+            batch = X[idx]
+            if self.source_dropout:
+                batch = self._drop_sources(batch, generator)
+            output = self.network_(batch.to(device))
             batch_loss = networks.loss(self.model, output, labels, self.settings_)
             if not torch.isfinite(batch_loss):
                 raise ValueError(

@@ -14,7 +14,8 @@ A model file (torch.save of one dict) holds
     standardizer       {"mean": tensor, "scale": tensor} for the baselines, else absent
     temperature        of the calibrated confidences (training/calibration.py); absent in
                        files written before it (their confidences are networks.confidence)
-    training           epochs run, the best epoch, the learning rate, the seed, the history
+    training           epochs run, the best epoch, the learning rate, the seed, the sensor
+                       dropout and the inputs it silenced, the history
 """
 
 import zipfile
@@ -58,6 +59,10 @@ def to_dict(classifier, classes, task, inputs_spec, channels):
             "batch_size": classifier.batch_size_,
             "schedule": classifier.schedule,
             "seed": classifier.seed,
+            "sensor_dropout": float(classifier.source_dropout),
+            "dropout_inputs": [[int(k) for k in c] for c in classifier.sources]
+            if classifier.source_dropout
+            else [],
             "history": classifier.history_,
         },
     }
