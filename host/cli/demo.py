@@ -6,7 +6,9 @@
    records over several sittings),
 2. encodes it and trains the spiking classifier on the object task (--epochs, the default
    budget of training), with calibrated confidences and early output spikes weighted in
-   its loss (--early-weight),
+   its loss (--early-weight), and the skin or the fingertip DAQ silenced in a share of
+   the training trials (--sensor-dropout), so that the model keeps classifying if one is
+   lost live,
 3. plays --trials fresh simulated grasps live, in real time, through the real firmware in
    the MicroPython unix port and the emulated fingertip DAQ and skin, classifying each as
    it unfolds, exactly as `neurohand run --sim` does (--confidence: decide as soon as the
@@ -38,6 +40,7 @@ from ..training.estimator import DEFAULT_EPOCHS, Classifier
 from . import summary
 from .common import CliError
 from .run import Printer, add_policy_argument, check_policy, decided, run_live, sim_truth
+from .train import add_sensor_dropout_arguments, check_sensor_dropout, sensor_dropout
 
 TASK = "object"
 BIN_MS = 40.0
@@ -45,6 +48,9 @@ BIN_MS = 40.0
 # decisions were right and stable 0.4 s sooner after contact, and as often right
 # (docs/evaluation/snn-recipe, tenth round); Table I keeps the paper's loss.
 LIVE_EARLY_WEIGHT = 4.0
+# A share of the training trials with the skin or the fingertip DAQ silenced (training/
+# estimator.py), so that one model keeps classifying when either is unplugged live
+LIVE_SENSOR_DROPOUT = 0.25
 
 
 def register(subparsers):
@@ -72,6 +78,7 @@ def register(subparsers):
         help="the SNN's loss counts a spike at the window's start 1 + A times one at its end, "
         "so that live decisions come early (%g; 0: the paper's loss)" % LIVE_EARLY_WEIGHT,
     )
+    add_sensor_dropout_arguments(p, LIVE_SENSOR_DROPOUT)
     p.add_argument("--trials", type=int, default=14, help="live grasps (14)")
     p.add_argument("--seed", type=int, default=11)
     add_policy_argument(p)
@@ -107,8 +114,10 @@ def _train(args, folder, model_path):
     _say(args, "encoding and training the SNN (%d epochs) ..." % args.epochs)
     source = Source(folder)
     inputs = source.spikes(TASK, "all", BIN_MS)
+    dropout, columns = sensor_dropout(args, inputs)
     classifier = Classifier("snn", epochs=args.epochs, seed=args.seed, patience=args.epochs,
-                            settings={"early_weight": args.early_weight})  # fmt: skip
+                            settings={"early_weight": args.early_weight},
+                            source_dropout=dropout, sources=columns)  # fmt: skip
     classifier.fit(inputs.X, inputs.y, n_classes=len(inputs.classes))
     model = modelfile.to_dict(classifier, inputs.classes, TASK, inputs.spec, inputs.channels)
     modelfile.save(model_path, model)
@@ -123,6 +132,7 @@ def run(args):
     if not args.early_weight >= 0:
         raise CliError("--early-weight must be >= 0")
     check_policy(args)
+    check_sensor_dropout(args)
     from hil_sim.live_hand import SimulatedHand
     from hil_sim.live_run import SimulatedHandLink
 
