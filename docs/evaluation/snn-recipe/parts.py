@@ -2,7 +2,9 @@
 splits, with each part of the inputs (fingertip, skin, proprioception) given as the receptor
 spikes, as those spikes' counts standardised and split ON/OFF (`spikes-z`), as the receptor
 neurons' input currents (`currents`, explore.py's), or as the raw channels ON/OFF (`analog`,
-explore.py's). Prints one RESULT line: the test accuracy and the validation curve.
+explore.py's; `analog-abs` their magnitudes, twelfth round); `spikes-sa` keeps the SA
+neurons' spikes alone (twelfth round). Prints one RESULT line: the test accuracy and the
+validation curve.
 
     python docs/evaluation/snn-recipe/parts.py '{"tensor": "grasps-40ms.npz",
         "folder": "grasps/", "task": "object-pose", "repeat": 0, "proprio": "spikes-z"}'
@@ -29,7 +31,7 @@ from neurohand.training.evaluate import split
 
 PER_BIN = 14  # samples of the 350 Hz raw grid in a 40 ms bin
 PARTS = ("fingertip", "skin", "proprio")
-KINDS = ("spikes", "spikes-z", "currents", "analog")
+KINDS = ("spikes", "spikes-z", "spikes-sa", "currents", "analog", "analog-abs")
 
 
 def part_of(channel):
@@ -52,18 +54,21 @@ def inputs(cfg, spikes, train):
     if any(k not in KINDS for k in kinds.values()):
         raise SystemExit("each part is one of %s" % ", ".join(KINDS))
     bins = spikes.X.shape[2]
-    if "analog" in kinds.values():
+    if any(k.startswith("analog") for k in kinds.values()):
         raw = Source(cfg["folder"]).raw(cfg.get("task", "object"), "all")
         bins = min(bins, raw.X.shape[1] // PER_BIN)
         grid = raw.X[:, : bins * PER_BIN]
         binned = grid.reshape(len(grid), bins, PER_BIN, -1).mean(axis=2).transpose(0, 2, 1)
     out = []
     for part, kind in kinds.items():
-        if kind == "analog":
+        if kind.startswith("analog"):
             cols = [j for j, c in enumerate(raw.channels) if part_of(c) == part]
-            out.append(on_off(binned[:, cols], train))
+            A = binned[:, cols]
+            out.append(on_off(np.abs(A) if kind == "analog-abs" else A, train))
             continue
         rows = [k for k, c in enumerate(spikes.channels) if part_of(c) == part]
+        if kind == "spikes-sa":  # the SA neurons' spikes alone
+            rows = [k for k in rows if spikes.channels[k].endswith(".SA")]
         source = spikes.X
         if kind == "currents":
             source = np.load(Path(cfg["tensor"]).with_name("currents.npy"), mmap_mode="r")
