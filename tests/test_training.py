@@ -235,6 +235,40 @@ def test_sensor_dropout_silences_whole_sources_of_some_training_samples(monkeypa
         assert clf.score(silenced, y) >= 0.9
 
 
+def test_fine_tuning_starts_from_the_init_model_s_weights_of_the_kept_inputs(monkeypatch):
+    X, y = _separable(n_per_class=16, channels=6)
+    full = Classifier("snn", epochs=15, learning_rate=1e-2, val_fraction=0.0, batch_size=8,
+                      settings=TINY_SNN, seed=1).fit(X, y)  # fmt: skip
+    keep = [0, 1, 2, 5]
+    started = []
+    start = Classifier._start_from_init
+
+    def record(self):
+        start(self)
+        started.append({k: v.clone() for k, v in self.network_.state_dict().items()})
+
+    monkeypatch.setattr(Classifier, "_start_from_init", record)
+    tuned = Classifier("snn", epochs=1, learning_rate=1e-9, val_fraction=0.0, batch_size=8,
+                       settings=TINY_SNN, seed=2, init=full, init_columns=keep)  # fmt: skip
+    tuned.fit(X[:, keep], y)
+    monkeypatch.undo()
+    before = full.network_.state_dict()
+    for key, value in started[0].items():
+        if key.endswith("input_gain"):
+            continue
+        expected = before[key][:, keep] if key == "blocks.0.synapse.linear.weight" else before[key]
+        assert torch.equal(value, expected), key
+    # at a learning rate of ~0 the tuned model still classifies as the full one did
+    assert tuned.score(X[:, keep], y) >= 0.9
+    with pytest.raises(ValueError, match="init_columns must name"):
+        bad = Classifier("snn", epochs=1, settings=TINY_SNN, init=full, init_columns=[0, 9])
+        bad.fit(X[:, :2], y)
+    with pytest.raises(ValueError, match="classes and settings"):
+        Classifier("snn", epochs=1, settings={"hidden": [8, 8]}, init=full).fit(X, y)
+    with pytest.raises(ValueError, match="fitted snn Classifier"):
+        Classifier("snn", epochs=1, settings=TINY_SNN, init=Classifier("snn")).fit(X, y)
+
+
 def test_sensor_dropout_off_trains_as_without_it():
     X, y = _separable()
     a = Classifier("snn", epochs=2, settings=TINY_SNN, seed=3).fit(X, y)

@@ -21,6 +21,11 @@ lost sensor gives the network live (the encoders read zero force, so its recepto
 silent). So one model keeps classifying when a sensor is unplugged, without a fallback
 model (modality dropout: Neverova et al., IEEE TPAMI 38, 2016, `[moddrop]` in
 docs/references.md). Validation, calibration and the input gains use the inputs as they are.
+
+Fine-tuning the SNN (`init`, a fitted Classifier with the same settings): training starts
+from its weights, not from a random draw; `init_columns` names, for each input of X, the
+init network's input it is (a subset: a model without a lost sensor's inputs starts from
+the full model's weights of the others). The input gains are fitted on X as always.
 """
 
 import copy
@@ -49,7 +54,7 @@ class Classifier:
     def __init__(self, model="snn", epochs=DEFAULT_EPOCHS, learning_rate=None, batch_size=None,
                  val_fraction=0.15, patience=DEFAULT_PATIENCE, seed=0, settings=None, progress=None,
                  checkpoint=None, device="cpu", schedule="cosine", source_dropout=0.0,
-                 sources=()):  # fmt: skip
+                 sources=(), init=None, init_columns=None):  # fmt: skip
         self.model = model
         self.epochs = epochs
         self.learning_rate = learning_rate
@@ -64,6 +69,8 @@ class Classifier:
         self.schedule = schedule
         self.source_dropout = source_dropout
         self.sources = sources
+        self.init = init
+        self.init_columns = init_columns
 
     # -- fitting --------------------------------------------------------------------------
 
@@ -115,6 +122,8 @@ class Classifier:
         self.n_inputs_ = int(n_inputs)
         self.network_ = networks.build(self.model, n_inputs, self.n_classes_, self.settings_)
         rule = networks.input_gain_rule(self.settings_) if self.model == "snn" else None
+        if self.init is not None:
+            self._start_from_init()
         if rule:
             self.network_.set_input_gain(input_gains(X_train, rule))
         self.device_ = str(self._torch_device())
@@ -152,6 +161,37 @@ class Classifier:
         scores = networks.scores(self.model, self._outputs(X_cal)).numpy()
         self.temperature_ = calibration.fit_temperature(scores, y_cal)
         return self
+
+    def _start_from_init(self):
+        """The init network's weights, its first layer's columns of init_columns."""
+        init = self.init
+        if self.model != "snn":
+            raise ValueError("init (fine-tuning) is for the SNN")
+        if getattr(init, "model", None) != self.model or not hasattr(init, "network_"):
+            raise ValueError("init must be a fitted %s Classifier" % self.model)
+        columns = self.init_columns
+        if columns is None:
+            columns = range(init.n_inputs_)
+        columns = torch.as_tensor(list(columns), dtype=torch.int64)
+        if len(columns) != self.n_inputs_ or (
+            len(columns) and not 0 <= int(columns.min()) <= int(columns.max()) < init.n_inputs_
+        ):
+            raise ValueError("init_columns must name one of init's %d inputs for each of the "
+                             "%d inputs" % (init.n_inputs_, self.n_inputs_))  # fmt: skip
+        if init.n_classes_ != self.n_classes_ or init.settings_ != self.settings_:
+            raise ValueError("init's classes and settings must be this classifier's")
+        state = {k: v.detach().clone() for k, v in init.network_.state_dict().items()}
+        first = self._first_weight_key(state)
+        state[first] = state[first][:, columns.to(state[first].device)]
+        for key, value in self.network_.state_dict().items():
+            if key.endswith("input_gain"):
+                state[key] = value  # fitted on this training part below
+        self.network_.load_state_dict(state)
+
+    @staticmethod
+    def _first_weight_key(state):
+        """The key of the weights that read the inputs: the first weight matrix."""
+        return next(k for k, v in state.items() if k.endswith("weight") and v.ndim == 2)
 
     def _check_sources(self, X):
         width = X.shape[1]
