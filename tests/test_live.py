@@ -14,6 +14,7 @@ from neurohand.live.binner import Binner
 from neurohand.live.decision import LiveClassifier
 from neurohand.live.segmenter import Segmenter, SegmenterParams
 from neurohand.snn import SpikingClassifier
+from neurohand.training import modelfile
 
 
 def test_binner_maps_sources_to_model_channels():
@@ -320,6 +321,7 @@ def test_run_sim_classifies_a_live_grasp(tmp_path_factory, capsys):
     (["run", "--sim", "--model", "m.pt", "--fallback", "skin"], "SOURCE=MODEL"),
     (["demo", "--trials", "0"], "--trials"),
     (["demo", "--confidence", "1.5"], "--confidence"),
+    (["demo", "--fallback-epochs", "-1"], "--fallback-epochs must be >= 0"),
 ])  # fmt: skip
 def test_run_mistakes_are_one_clear_line(argv, message, capsys):
     try:
@@ -429,8 +431,13 @@ def test_demo_end_to_end_small(tmp_path, capsys):
     assert result["elapsed_s"] > 0 and 0 <= result["calibration_error"] <= 1
     assert result["accuracy"] == result["accuracy_at_release"]  # the default policy
     assert set(result["predictions"][0]) >= {"time_to_stable_s", "release_confidence"}
-    for name in ("report.md", "timeline.png", "raster.png", "confusion.png", "model.pt"):
+    for name in ("report.md", "timeline.png", "raster.png", "confusion.png", "model.pt",
+                 "model-no-skin.pt"):  # fmt: skip
         assert (out / name).exists(), name
+    fallback, _ = modelfile.load(out / "model-no-skin.pt")
+    assert fallback["inputs"]["sensors"] == "no-skin"
+    assert fallback["classes"] == modelfile.load(out / "model.pt")[0]["classes"]
+    assert not any(c.startswith("cell") for c in fallback["inputs"]["channels"])
 
 
 def test_recorder_skips_stopped_trials_and_adds_late_streams(tmp_path):

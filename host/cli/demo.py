@@ -6,9 +6,8 @@
    records over several sittings),
 2. encodes it and trains the spiking classifier on the object task (--epochs, the default
    budget of training), with calibrated confidences and early output spikes weighted in
-   its loss (--early-weight), and the skin or the fingertip DAQ silenced in a share of
-   the training trials (--sensor-dropout), so that the model keeps classifying if one is
-   lost live,
+   its loss (--early-weight), and fine-tunes from it a model without the skin's inputs
+   (--fallback-epochs), which takes over live if the skin is lost,
 3. plays --trials fresh simulated grasps live, in real time, through the real firmware in
    the MicroPython unix port and the emulated fingertip DAQ and skin, classifying each as
    it unfolds, exactly as `neurohand run --sim` does (--confidence: decide as soon as the
@@ -32,6 +31,7 @@ import numpy as np
 
 from ..atomicfile import writing
 from ..dataset import DatasetError, open_dataset
+from ..layout import source_columns
 from ..live.timeline import time_to_stable, timeline
 from ..training import modelfile
 from ..training.calibration import expected_calibration_error
@@ -48,9 +48,11 @@ BIN_MS = 40.0
 # decisions were right and stable 0.4 s sooner after contact, and as often right
 # (docs/evaluation/snn-recipe, tenth round); Table I keeps the paper's loss.
 LIVE_EARLY_WEIGHT = 4.0
-# A share of the training trials with the skin or the fingertip DAQ silenced (training/
-# estimator.py), so that one model keeps classifying when either is unplugged live
-LIVE_SENSOR_DROPOUT = 0.25
+# The fallback for a lost skin: the model without the skin's inputs, fine-tuned from the
+# main model's weights for these epochs (0.89 on fresh grasps after 4, against 0.92 for a
+# model trained 12 epochs without the skin and 0.88 for one trained with sensor dropout,
+# which costs the main model's accuracy: docs/evaluation/snn-recipe, twelfth round)
+FALLBACK_EPOCHS = 4
 
 
 def register(subparsers):
@@ -78,7 +80,11 @@ def register(subparsers):
         help="the SNN's loss counts a spike at the window's start 1 + A times one at its end, "
         "so that live decisions come early (%g; 0: the paper's loss)" % LIVE_EARLY_WEIGHT,
     )
-    add_sensor_dropout_arguments(p, LIVE_SENSOR_DROPOUT)
+    add_sensor_dropout_arguments(p)
+    p.add_argument("--fallback-epochs", type=int, default=FALLBACK_EPOCHS, metavar="E",
+                   help="fine-tune a model without the skin from the main one for E epochs "
+                        "(model-no-skin.pt), which classifies if the skin is lost (%d; 0: "
+                        "none)" % FALLBACK_EPOCHS)  # fmt: skip
     p.add_argument("--trials", type=int, default=14, help="live grasps (14)")
     p.add_argument("--seed", type=int, default=11)
     add_policy_argument(p)
@@ -119,11 +125,32 @@ def _train(args, folder, model_path):
                             settings={"early_weight": args.early_weight},
                             source_dropout=dropout, sources=columns)  # fmt: skip
     classifier.fit(inputs.X, inputs.y, n_classes=len(inputs.classes))
-    model = modelfile.to_dict(classifier, inputs.classes, TASK, inputs.spec, inputs.channels)
-    modelfile.save(model_path, model)
+    _save(args, model_path, classifier, inputs, inputs.channels, inputs.spec)
+    fallbacks = {}
+    if args.fallback_epochs:
+        fallbacks["skin"] = _fallback(args, classifier, inputs, model_path.parent)
+    return modelfile.load(model_path) + (fallbacks,)
+
+
+def _fallback(args, main, inputs, out):
+    """The no-skin model, fine-tuned from the main one; (model, classifier) of its file."""
+    _say(args, "fine-tuning a model without the skin (%d epochs) ..." % args.fallback_epochs)
+    skin = set(source_columns(inputs.groups, ["skin"])[0])
+    keep = [k for k in range(len(inputs.channels)) if k not in skin]
+    classifier = Classifier("snn", epochs=args.fallback_epochs, seed=args.seed,
+                            patience=args.fallback_epochs, settings=main.settings_,
+                            init=main, init_columns=keep)  # fmt: skip
+    classifier.fit(inputs.X[:, keep], inputs.y, n_classes=len(inputs.classes))
+    spec = dict(inputs.spec, sensors="no-skin")
+    path = out / "model-no-skin.pt"
+    _save(args, path, classifier, inputs, [inputs.channels[k] for k in keep], spec)
+    return modelfile.load(path)
+
+
+def _save(args, path, classifier, inputs, channels, spec):
+    modelfile.save(path, modelfile.to_dict(classifier, inputs.classes, TASK, spec, channels))
     best = max(h["val_accuracy"] for h in classifier.history_)
-    _say(args, "model: %s (validation accuracy %.3f)" % (model_path, best))
-    return modelfile.load(model_path)
+    _say(args, "model: %s (validation accuracy %.3f)" % (path, best))
 
 
 def run(args):
@@ -131,6 +158,8 @@ def run(args):
         raise CliError("--train-per-pose must be >= 2, --epochs, --sessions and --trials >= 1")
     if not args.early_weight >= 0:
         raise CliError("--early-weight must be >= 0")
+    if args.fallback_epochs < 0:
+        raise CliError("--fallback-epochs must be >= 0")
     check_policy(args)
     check_sensor_dropout(args)
     from hil_sim.live_hand import SimulatedHand
@@ -149,7 +178,7 @@ def run(args):
         raise CliError("cannot create %s: %s" % (out, error.strerror)) from None
     train = out / ("train-%dx%d-seed%d" % (args.train_per_pose, args.sessions, args.seed))
     _simulate(args, train)
-    model, classifier = _train(args, train, out / "model.pt")
+    model, classifier, fallbacks = _train(args, train, out / "model.pt")
     hand = SimulatedHand.random(args.trials, args.seed + 1000)
     _say(
         args,
@@ -159,7 +188,8 @@ def run(args):
         printer = Printer(False, truth=sim_truth(hand, link, model),
                           out=sys.stderr if args.json else sys.stdout)  # fmt: skip
         runner, trials = run_live(model, classifier, link.ports, hand.duration_s + 2.0, printer,
-                                  early_confidence=args.confidence)  # fmt: skip
+                                  early_confidence=args.confidence,
+                                  fallbacks=fallbacks)  # fmt: skip
     lines = _timelines(runner, model, classifier)
     result = _result(trials, lines, model, len(hand.schedule), time.monotonic() - started)
     _report(out, result, runner, model, lines, args.confidence)
