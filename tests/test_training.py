@@ -642,6 +642,25 @@ def test_encode_then_train_from_the_spike_file(grasps, tmp_path, capsys):
     assert main(["train", "--data", str(spikes), "--out", str(model), "--sensor-dropout", "0.3",
                  "--dropout-sources", "palm", "--no-progress"]) == 2  # fmt: skip
     assert "no inputs of source 'palm'" in capsys.readouterr().err
+    # fine-tuning: a no-skin model from the full one's weights and settings
+    tuned = tmp_path / "no-skin.pt"
+    assert main(["train", "--data", str(spikes), "--init", str(model), "--sensors", "no-skin",
+                 "--epochs", "1", "--out", str(tuned), "--no-progress"]) == 0  # fmt: skip
+    full, _ = modelfile.load(model)
+    d, _ = modelfile.load(tuned)
+    assert set(d["inputs"]["channels"]) < set(full["inputs"]["channels"])
+    assert d["settings"] == full["settings"] and d["classes"] == full["classes"]
+    for argv, message in (
+        (["--init", str(tmp_path / "lstm.pt")], "is a lstm model, not an SNN"),
+        (["--init", str(model), "--model", "lstm"], "--init fine-tunes an SNN"),
+        (["--init", str(model), "--early-weight", "4"], "leave out --lava-dl"),
+        (["--init", str(model), "--task", "object-pose"], "classes are not the --init model's"),
+        (["--init", str(tuned)], "the --init model has no input cell1"),
+        (["--init", str(model), "--bin-ms", "40"], "binned at 40"),
+    ):
+        assert main(["train", "--data", str(spikes), "--out", str(tmp_path / "x.pt"),
+                     "--no-progress", *argv]) == 2  # fmt: skip
+        assert message in capsys.readouterr().err, message
 
 
 @pytest.mark.parametrize("argv, message", [

@@ -1,6 +1,8 @@
 """neurohand train --data DIR|SPIKES.npz --model snn|lstm|transformer --task object|object-pose
 --out MODEL: train one classifier, with validation, early stopping and a checkpoint at every
-best epoch (MODEL is rewritten atomically, so an interrupted run leaves the best so far)."""
+best epoch (MODEL is rewritten atomically, so an interrupted run leaves the best so far).
+--init MODEL fine-tunes an SNN model file instead of starting from random weights: on a new
+session, or without a sensor (--sensors no-skin: the fallback of a live run)."""
 
 from tqdm import tqdm
 
@@ -173,6 +175,41 @@ def sensor_dropout(args, inputs):
         raise CliError("--dropout-sources: %s" % error) from None
 
 
+def init_model(args):
+    """The --init model file's fitted SNN, or None; checked before any work."""
+    if args.init is None:
+        return None
+    if args.model != "snn":
+        raise CliError("--init fine-tunes an SNN (--model snn)")
+    if args.lava_dl or args.early_weight is not None:
+        raise CliError("--init trains with its model's settings: leave out --lava-dl and "
+                       "--early-weight")  # fmt: skip
+    try:
+        model, classifier = modelfile.load(args.init)
+    except modelfile.ModelFileError as error:
+        raise CliError(str(error)) from None
+    if model["model"] != "snn":
+        raise CliError("--init %s is a %s model, not an SNN" % (args.init, model["model"]))
+    return model, classifier
+
+
+def init_columns(args, init, inputs):
+    """For each input channel, its column in the --init model's inputs."""
+    model, _ = init
+    if list(inputs.classes) != list(model["classes"]):
+        raise CliError("the data's %s classes are not the --init model's (%d: %s, ...)"
+                       % (args.task, len(model["classes"]), model["classes"][0]))  # fmt: skip
+    if inputs.spec.get("bin_ms") != model["inputs"].get("bin_ms"):
+        raise CliError("the data is binned at %s ms, the --init model at %s ms (--bin-ms)"
+                       % (inputs.spec.get("bin_ms"), model["inputs"].get("bin_ms")))  # fmt: skip
+    index = {c: k for k, c in enumerate(model["inputs"]["channels"])}
+    missing = [c for c in inputs.channels if c not in index]
+    if missing:
+        raise CliError("the --init model has no input %s (%d of the data's channels are not "
+                       "its inputs)" % (missing[0], len(missing)))  # fmt: skip
+    return [index[c] for c in inputs.channels]
+
+
 def register(subparsers):
     p = subparsers.add_parser("train", help=summary("train"),
                               description=__doc__)  # fmt: skip
@@ -189,6 +226,10 @@ def register(subparsers):
         help="stratified part of the data held out for early stopping (0.15)",
     )
     add_sensor_dropout_arguments(p)
+    p.add_argument("--init", metavar="MODEL",
+                   help="fine-tune this SNN model file: start from its weights (of the "
+                        "channels the data has, a subset of its inputs) and its settings; "
+                        "the data's classes must be its classes")  # fmt: skip
     p.add_argument("--out", required=True, metavar="MODEL", help="the model file to write")
     p.add_argument("--json", action="store_true", help="print a JSON summary")
     p.set_defaults(func=run)
@@ -197,6 +238,7 @@ def register(subparsers):
 def run(args):
     check_training_arguments(args)
     check_sensor_dropout(args)
+    init = init_model(args)
     output_path(args.out)
     if not 0 <= args.val_fraction < 1:
         raise CliError("--val-fraction must be in [0, 1)")
@@ -204,11 +246,15 @@ def run(args):
     source = open_source(args, progress)
     bin_ms = args.bin_ms if args.bin_ms is not None or source.tensor is not None \
         else DEFAULT_BIN_MS  # fmt: skip
+    if init is not None and args.bin_ms is None:
+        bin_ms = init[0]["inputs"]["bin_ms"]
     try:
         inputs = source.inputs(args.model, args.task, args.sensors, bin_ms)
     except DatasetError as error:
         raise CliError(str(error)) from None
     dropout, dropout_columns = sensor_dropout(args, inputs)
+    columns = init_columns(args, init, inputs) if init is not None else None
+    settings = init[1].settings_ if init is not None else snn_settings(args)
 
     def save(classifier):
         modelfile.save(args.out, modelfile.to_dict(classifier, inputs.classes, args.task,
@@ -225,8 +271,8 @@ def run(args):
                             batch_size=args.batch_size, val_fraction=args.val_fraction,
                             patience=args.patience, seed=args.seed, progress=on_epoch,
                             checkpoint=save, device=args.device, schedule=args.schedule,
-                            settings=snn_settings(args), source_dropout=dropout,
-                            sources=dropout_columns)  # fmt: skip
+                            settings=settings, source_dropout=dropout, sources=dropout_columns,
+                            init=init[1] if init else None, init_columns=columns)  # fmt: skip
     try:
         classifier.fit(inputs.X, inputs.y, n_classes=len(inputs.classes))
         save(classifier)  # the best epoch's weights again, now with the calibrated temperature
