@@ -1,11 +1,17 @@
 """The twelfth round (docs/evaluation/snn-recipe/README.md): a dataset folder encoded as
-`neurohand encode --bin-ms 40` does (the package's spindle draws), with a population of
-receptor pairs per fingertip axis in place of one: the fingertip channels replicated, the
-force scaled by each of SCALES (so SA 5 x s per N and RA 0.1 x s per N/s, the bias kept: an
-SA threshold of 0.04 / s N). An experiment, not a supported encoder: it swaps
-encoders.trial's functions for the run.
+`neurohand encode --bin-ms 40` does (the package's spindle draws), with the fingertips'
+receptors changed. An experiment, not a supported encoder: it swaps encoders.trial's
+functions for the run.
 
-    python docs/evaluation/snn-recipe/sa_population.py 1,2,4 grasps/ OUT.npz
+    python docs/evaluation/snn-recipe/fingertip_variants.py gain 3 grasps/ OUT.npz
+    python docs/evaluation/snn-recipe/fingertip_variants.py population 1,2,4 grasps/ OUT.npz
+
+    gain S        the fingertip SA neurons' gain times S (`Gains.sa_fingertip_per_n`, 5 per N;
+                  the bias current kept)
+    population S  a population of receptor pairs per fingertip axis in place of one: the
+                  fingertip channels replicated, the force scaled by each of the scales S (so
+                  SA 5 x s per N and RA 0.1 x s per N/s, the bias kept: an SA threshold of
+                  0.04 / s N)
 """
 
 import sys
@@ -14,9 +20,10 @@ import numpy as np
 
 from neurohand.dataset.manifest import open_dataset
 from neurohand.dataset.spikes import save_spikes
-from neurohand.encoders import batch
+from neurohand.encoders import batch, hand
 from neurohand.encoders import spindle as spindle_encoding
 from neurohand.encoders import trial as trial_encoding
+from neurohand.encoders.currents import DEFAULT_GAINS, Gains
 from neurohand.encoders.hand import encode_trial
 from neurohand.layout import FINGERTIPS, Layout
 
@@ -49,14 +56,26 @@ def population_encoding(scales):
     return trial_spikes, input_neurons
 
 
-def main(scales, folder, out):
-    trial_encoding.trial_spikes, trial_encoding.input_neurons = population_encoding(scales)
+def use_sa_gain(scale):
+    gains = Gains(sa_fingertip_per_n=DEFAULT_GAINS.sa_fingertip_per_n * scale)
+
+    def encode_with_gains(streams, duration_s, layout=None, _gains=None, **options):
+        return hand.encode_trial(streams, duration_s, layout, gains, **options)
+
+    trial_encoding.encode_trial = encode_with_gains
+
+
+def main(variant, scales, folder, out):
+    if variant == "gain":
+        use_sa_gain(scales[0])
+    else:
+        trial_encoding.trial_spikes, trial_encoding.input_neurons = population_encoding(scales)
     tensor = batch.encode_dataset(open_dataset(folder), bin_ms=40.0, workers=2)
     save_spikes(out, tensor)
-    print(scales, tensor.spikes.shape)
+    print(variant, scales, tensor.spikes.shape)
 
 
 if __name__ == "__main__":
-    if len(sys.argv) != 4:
+    if len(sys.argv) != 5 or sys.argv[1] not in ("gain", "population"):
         raise SystemExit(__doc__)
-    main([float(s) for s in sys.argv[1].split(",")], sys.argv[2], sys.argv[3])
+    main(sys.argv[1], [float(s) for s in sys.argv[2].split(",")], sys.argv[3], sys.argv[4])
