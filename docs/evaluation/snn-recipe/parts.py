@@ -2,9 +2,9 @@
 splits, with each part of the inputs (fingertip, skin, proprioception) given as the receptor
 spikes, as those spikes' counts standardised and split ON/OFF (`spikes-z`), as the receptor
 neurons' input currents (`currents`, explore.py's), or as the raw channels ON/OFF (`analog`,
-explore.py's; `analog-abs` their magnitudes, twelfth round); `spikes-sa` keeps the SA
-neurons' spikes alone (twelfth round). Prints one RESULT line: the test accuracy and the
-validation curve.
+explore.py's; `analog-abs` their magnitudes, `analog-abs-on` only the ON half of those,
+twelfth round); `spikes-sa` keeps the SA neurons' spikes alone (twelfth round). Prints one
+RESULT line: the test accuracy and the validation curve.
 
     python docs/evaluation/snn-recipe/parts.py '{"tensor": "grasps-40ms.npz",
         "folder": "grasps/", "task": "object-pose", "repeat": 0, "proprio": "spikes-z"}'
@@ -31,7 +31,7 @@ from neurohand.training.evaluate import split
 
 PER_BIN = 14  # samples of the 350 Hz raw grid in a 40 ms bin
 PARTS = ("fingertip", "skin", "proprio")
-KINDS = ("spikes", "spikes-z", "spikes-sa", "currents", "analog", "analog-abs")
+KINDS = ("spikes", "spikes-z", "spikes-sa", "currents", "analog", "analog-abs", "analog-abs-on")
 
 
 def part_of(channel):
@@ -64,7 +64,8 @@ def inputs(cfg, spikes, train):
         if kind.startswith("analog"):
             cols = [j for j, c in enumerate(raw.channels) if part_of(c) == part]
             A = binned[:, cols]
-            out.append(on_off(np.abs(A) if kind == "analog-abs" else A, train))
+            Z = on_off(np.abs(A) if kind.startswith("analog-abs") else A, train)
+            out.append(Z[:, : len(cols)] if kind.endswith("-on") else Z)
             continue
         rows = [k for k, c in enumerate(spikes.channels) if part_of(c) == part]
         if kind == "spikes-sa":  # the SA neurons' spikes alone
