@@ -3,8 +3,9 @@ splits, with each part of the inputs (fingertip, skin, proprioception) given as 
 spikes, as those spikes' counts standardised and split ON/OFF (`spikes-z`), as the receptor
 neurons' input currents (`currents`, explore.py's), or as the raw channels ON/OFF (`analog`,
 explore.py's; `analog-abs` their magnitudes, `analog-abs-on` only the ON half of those,
-twelfth round); `spikes-sa` keeps the SA neurons' spikes alone (twelfth round). Prints one
-RESULT line: the test accuracy and the validation curve.
+twelfth round); `spikes-sa` keeps the SA neurons' spikes alone and `"bias": 1` adds an
+input that is 1 in every bin (twelfth round). Prints one RESULT line: the test accuracy and
+the validation curve.
 
     python docs/evaluation/snn-recipe/parts.py '{"tensor": "grasps-40ms.npz",
         "folder": "grasps/", "task": "object-pose", "repeat": 0, "proprio": "spikes-z"}'
@@ -75,6 +76,8 @@ def inputs(cfg, spikes, train):
             source = np.load(Path(cfg["tensor"]).with_name("currents.npy"), mmap_mode="r")
         X = np.asarray(source[:, rows, :bins], dtype=np.float32)
         out.append(on_off(X, train) if kind == "spikes-z" else X)
+    if cfg.get("bias"):  # a constant input: a learnable bias of each first-layer neuron
+        out.append(np.ones((len(spikes.y), 1, bins), dtype=np.float32))
     return np.concatenate(out, axis=1).astype(np.float32), kinds
 
 
@@ -90,6 +93,7 @@ def main(cfg):
     classifier.fit(X[train], y[train], n_classes=len(spikes.classes))
     result = {
         "tensor": cfg["tensor"], "task": task, "repeat": repeat, **kinds,
+        "bias": cfg.get("bias", 0),
         "test": round(classifier.score(X[test], y[test]), 4),
         "val": [round(h["val_accuracy"], 3) for h in classifier.history_],
         "seconds": round(time.time() - start),
