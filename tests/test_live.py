@@ -208,12 +208,17 @@ class _LostAt:
 
 
 def test_a_lost_sensors_fallback_model_takes_over_from_the_trials_start():
+    from neurohand.live.decision import SubsetClassifier
     from neurohand.live.runner import LiveRunner
 
-    main_model, main = _fingertip_model("all", seed=2)  # reads the skin too
-    fallback = _fingertip_model("fingertip", seed=3)
+    main_model, main = _fingertip_model("all", seed=6)  # reads the skin too
+    fallback = _fingertip_model("fingertip", seed=1)
     reference = LiveRunner(*fallback)  # the fallback model alone on the same grasp
     _play_grasp(reference)
+    at_loss = []  # the main model alone, its probabilities when the skin goes
+    alone = LiveRunner(main_model, main, on_event=lambda kind, info: kind == "source-lost"
+                       and at_loss.append(alone.live.probabilities()))  # fmt: skip
+    _play_grasp(alone, skin=_LostAt(alone, 3.0))
     events = []
     runner = LiveRunner(main_model, main, fallbacks={"skin": fallback},
                         on_event=lambda kind, info: events.append((kind, info)))  # fmt: skip
@@ -221,13 +226,57 @@ def test_a_lost_sensors_fallback_model_takes_over_from_the_trials_start():
     kinds = [k for k, _ in events]
     assert kinds.count("fallback") == 1 and kinds.index("start") < kinds.index("fallback")
     assert dict(events)["fallback"]["source"] == "skin"
-    assert 3.0 <= dict(events)["fallback"]["t"] < 3.2
+    assert 3.0 <= dict(events)["fallback"]["t"] < 3.2 and dict(events)["fallback"]["in_progress"]
+    # the trial in progress: the main model's opinion before the loss times the fallback's
+    # on the whole trial (re-fed from its start)
     [trial], [expected] = runner.trials, reference.trials
-    assert trial["decision"] == expected["decision"]
-    assert trial["confidence"] == pytest.approx(expected["confidence"], rel=1e-6)
+    [held] = at_loss
+    assert held.max() > 0.5 + 1e-3  # the main model had an opinion: it counts
+    joint = held * reference.live.probabilities()
+    joint /= joint.sum()
+    assert trial["decision"] == ["mug", "can"][int(joint.argmax())]
+    assert trial["decision"] != expected["decision"]  # here the main model's opinion turns it
+    assert trial["confidence"] == pytest.approx(joint.max(), rel=1e-6)
     assert trial["output_spikes"] == expected["output_spikes"] > 0
+    assert trial["bins"] == expected["bins"]
+    assert isinstance(runner.live, SubsetClassifier)  # the next trial: the fallback alone
     with pytest.raises(ValueError, match="reads 24 channels the main model does not"):
         LiveRunner(*_fingertip_model("proprio"), fallbacks={"skin": fallback})
+
+
+class _Opinion:
+    """A classifier stand-in whose probabilities are given."""
+
+    classes, channels, bin_ms, bins = ["mug", "can", "cup"], [], 40.0, 5
+
+    def __init__(self, p):
+        self.p = np.array(p, dtype=np.float64)
+
+    def probabilities(self):
+        return self.p
+
+    def decision(self):
+        k = int(self.p.argmax())
+        return self.classes[k], float(self.p[k]), 7
+
+
+def test_a_joint_decision_multiplies_the_two_opinions():
+    from neurohand.live.decision import JointDecision
+
+    fallback = _Opinion([0.5, 0.3, 0.2])
+    # the main model had no output spike before the loss: the fallback decides alone
+    assert JointDecision(_Opinion([1 / 3] * 3), fallback).decision() == ("mug", 0.5, 7)
+    # it had most of the trial and another opinion: both weigh in
+    name, confidence, _ = JointDecision(_Opinion([0.1, 0.8, 0.1]), fallback).decision()
+    assert (name, confidence) == ("can", pytest.approx(0.24 / (0.05 + 0.24 + 0.02)))
+    # spike shares that exclude each other: the fallback's
+    assert JointDecision(_Opinion([0, 0, 1]), _Opinion([1, 0, 0])).decision()[:2] == ("mug", 1)
+    with pytest.raises(RuntimeError, match="one trial"):
+        JointDecision(_Opinion([1 / 3] * 3), fallback).reset()
+    other = _Opinion([0.5, 0.5])
+    other.classes = ["mug", "can"]
+    with pytest.raises(ValueError, match="main model's classes"):
+        JointDecision(other, fallback)
 
 
 def test_only_the_first_lost_source_falls_back():
@@ -241,7 +290,8 @@ def test_only_the_first_lost_source_falls_back():
     runner.add_source("skin", _Lost())
     runner.add_source("optoforce", _Lost())
     runner._check_sources(1.0)
-    assert [info["source"] for kind, info in events if kind == "fallback"] == ["skin"]
+    assert [(info["source"], info["in_progress"]) for kind, info in events
+            if kind == "fallback"] == [("skin", False)]  # fmt: skip
     assert len(runner.live.classifier.channels) == len(_fingertip_model("no-skin")[0]
                                                        ["inputs"]["channels"])  # fmt: skip
 

@@ -193,8 +193,9 @@ class Printer:
         if kind == "source-lost":
             return "%7.2f s  %s LOST: reported, going on without it" % (i["t"], i["source"])
         if kind == "fallback":
-            return "%7.2f s  the model trained without the %s classifies from here" % (
-                i["t"], i["source"])  # fmt: skip
+            return "%7.2f s  the model trained without the %s classifies from here%s" % (
+                i["t"], i["source"], "; the grasp in progress is judged by both models"
+                if i.get("in_progress") else "")  # fmt: skip
         if kind == "status":
             parts = []
             for name in ("esp32", "optoforce", "skin"):

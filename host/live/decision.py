@@ -5,6 +5,14 @@ its confidence: softmax(counts / T)_k with the model's calibrated temperature T
 (training/calibration.py; 0 before any output spike), or, for a model file without one,
 that class's share of the output spikes. The result after the last bin equals the batch
 network on the whole trial (the Stepper's guarantee).
+
+A source lost while a trial is in progress leaves two opinions of that trial: the main
+model's on the bins it had before the loss, and the fallback's (a model trained without the
+source) on the whole trial without it. JointDecision multiplies their class probabilities
+(a product of experts, renormalised): where the main model had little of the trial its
+probabilities are near uniform and the fallback decides; where it had most of it, it weighs
+in (docs/evaluation/snn-recipe, twelfth round: on fresh grasps at least as accurate as the
+better of the two, within a point, wherever in the trial the skin was lost).
 """
 
 import numpy as np
@@ -14,17 +22,24 @@ from ..snn import Stepper
 from ..training.calibration import probabilities
 
 
-def class_confidences(counts, temperature):
-    """(..., classes) confidences of output spike counts so far: softmax(counts / T) with the
-    model's temperature, or each class's share of the spikes for a model without one; zero
-    where there is no output spike yet."""
+def class_probabilities(counts, temperature):
+    """(..., classes) probabilities of output spike counts so far: softmax(counts / T) with
+    the model's temperature, or each class's share of the spikes for a model without one;
+    uniform where there is no output spike yet (predict_proba's, on the same counts)."""
     counts = np.asarray(counts, dtype=np.float64)
     total = counts.sum(axis=-1, keepdims=True)
-    if temperature is None:
-        p = counts / np.maximum(total, 1e-12)
-    else:
-        p = probabilities(counts, temperature)
-    return np.where(total > 0, p, 0.0)
+    if temperature is not None:
+        return probabilities(counts, temperature)
+    uniform = np.full_like(counts, 1.0 / counts.shape[-1])
+    return np.where(total > 0, counts / np.maximum(total, 1e-12), uniform)
+
+
+def class_confidences(counts, temperature):
+    """class_probabilities, but zero where there is no output spike yet: a decision shown
+    before the network has said anything has no confidence."""
+    counts = np.asarray(counts, dtype=np.float64)
+    total = counts.sum(axis=-1, keepdims=True)
+    return np.where(total > 0, class_probabilities(counts, temperature), 0.0)
 
 
 class LiveClassifier:
@@ -50,11 +65,19 @@ class LiveClassifier:
         self.stepper.run(torch.from_numpy(counts)[None])
         self.bins += counts.shape[1]
 
+    def counts(self):
+        """(classes,) output spikes since the trial began."""
+        if self.stepper.counts is None:
+            return np.zeros(len(self.classes))
+        return self.stepper.counts[0].numpy()
+
+    def probabilities(self):
+        """(classes,) class probabilities so far (uniform before any output spike)."""
+        return class_probabilities(self.counts(), self.temperature)
+
     def decision(self):
         """(class name, confidence, output spikes so far)."""
-        if self.stepper.counts is None:
-            return self.classes[0], 0.0, 0
-        counts = self.stepper.counts[0].numpy()
+        counts = self.counts()
         k = int(counts.argmax())
         confidence = class_confidences(counts, self.temperature)[k]
         return self.classes[k], float(confidence), int(counts.sum())
@@ -87,5 +110,46 @@ class SubsetClassifier:
     def feed(self, counts):
         self.classifier.feed(np.ascontiguousarray(counts[self.columns]))
 
+    def probabilities(self):
+        return self.classifier.probabilities()
+
     def decision(self):
         return self.classifier.decision()
+
+
+class JointDecision:
+    """The trial in progress when a source is lost: the main model's class probabilities on
+    the bins before the loss (held), times the fallback's on the trial without the source
+    (fed on), renormalised; its decision the product's argmax, its confidence the product's
+    probability there. Fed the main model's channels, like the fallback."""
+
+    def __init__(self, held, fallback):
+        if list(held.classes) != list(fallback.classes):
+            raise ValueError("the fallback model must have the main model's classes")
+        self.held = np.asarray(held.probabilities(), dtype=np.float64)
+        self.fallback = fallback
+        self.channels, self.classes = fallback.channels, fallback.classes
+        self.bin_ms = fallback.bin_ms
+
+    @property
+    def bins(self):
+        return self.fallback.bins
+
+    def reset(self):
+        raise RuntimeError("a JointDecision judges one trial; the next starts on the fallback")
+
+    def feed(self, counts):
+        self.fallback.feed(counts)
+
+    def probabilities(self):
+        fallback = self.fallback.probabilities()
+        joint = self.held * fallback
+        total = joint.sum()
+        # spike shares (a model file without a temperature) can disagree on every class
+        return joint / total if total > 0 else fallback
+
+    def decision(self):
+        p = self.probabilities()
+        k = int(p.argmax())
+        _, _, spikes = self.fallback.decision()
+        return self.classes[k], float(p[k]), spikes

@@ -20,12 +20,14 @@ whose decision's confidence reaches P decides the trial at once (its info's "ear
 the release only when none does. Events go to `on_event(kind, info)`: "start", "decision"
 (every decision_every_s), "early", "final", "cancel", "status" (every status_every_s: per
 source its rate and counters), "source-lost" (once per source that stops; the others go
-on), "fallback" (a lost source's fallback model takes over).
+on), "fallback" (a lost source's fallback model takes over; in_progress: a trial was).
 
 `fallbacks` {source: (model, classifier)}: a model trained without that source's channels
-(its inputs a subset of the main model's), which classifies from the moment the source is
-lost, re-fed the trial in progress from its window's start, and every trial after (the
-first source lost decides: no fallback is trained without two sources).
+(its inputs a subset of the main model's), which classifies every trial after the source is
+lost (the first source lost decides: no fallback is trained without two sources). The trial
+in progress at the loss is re-fed to it from its window's start and judged by both models
+(decision.JointDecision: the main model's opinion of the bins before the loss times the
+fallback's).
 """
 
 import collections
@@ -37,7 +39,7 @@ import numpy as np
 from ..encoders.hand import HandEncoder
 from ..layout import Layout
 from .binner import Binner
-from .decision import LiveClassifier, SubsetClassifier
+from .decision import JointDecision, LiveClassifier, SubsetClassifier
 from .segmenter import Segmenter
 
 ESP32 = "esp32"
@@ -99,6 +101,7 @@ class LiveRunner:
         self.live = LiveClassifier(model, classifier) if model is not None else _NoClassifier()
         self._fallbacks = {name: SubsetClassifier(LiveClassifier(*pair), self.live.channels)
                            for name, pair in (fallbacks or {}).items()}  # fmt: skip
+        self._next_live = None  # the fallback, once the trial the loss interrupted is over
         if any(f.bin_ms != self.live.bin_ms for f in self._fallbacks.values()):
             raise ValueError("a fallback model must have the main model's bin width")
         self.segmenter = segmenter or Segmenter()
@@ -257,6 +260,8 @@ class LiveRunner:
         return np.concatenate(parts, axis=1)
 
     def _on_segment(self, kind, t, now):
+        if kind in ("start", "cancel") and self._next_live is not None:
+            self.live, self._next_live = self._next_live, None
         if kind == "start":
             self.live.reset()
             self._fed = []
@@ -290,6 +295,8 @@ class LiveRunner:
         self.trials.append(info)
         self.trial_inputs.append(np.concatenate(self._fed, axis=1) if self._fed else None)
         self.trial = None
+        if self._next_live is not None:
+            self.live, self._next_live = self._next_live, None
 
     def _emit_decision(self, kind, now):
         name, confidence, spikes = self.live.decision()
@@ -312,14 +319,18 @@ class LiveRunner:
                     self._fall_back(name, now)
 
     def _fall_back(self, name, now):
-        """The lost source's fallback classifies from now on, from the trial's start."""
-        self.live = self._fallbacks.pop(name)
+        """The lost source's fallback classifies from now on; the trial in progress, re-fed
+        to it from its start, is judged by it and the main model's bins before the loss."""
+        fallback = self._fallbacks.pop(name)
         self._fallbacks.clear()  # the others read this source: none is trained without both
         if self.trial is not None:
-            self.live.reset()
+            fallback.reset()
             for counts in self._fed:
-                self.live.feed(counts)
-        self.on_event("fallback", {"source": name, "t": now})
+                fallback.feed(counts)
+            self.live, self._next_live = JointDecision(self.live, fallback), fallback
+        else:
+            self.live = fallback
+        self.on_event("fallback", {"source": name, "t": now, "in_progress": self.trial is not None})
 
     def _release(self, name, now):
         """A lost DAQ or skin reads zero from now on: the encoder holds each sample's

@@ -1,9 +1,11 @@
 """The twelfth round (docs/evaluation/snn-recipe/README.md): a skin lost while a grasp is in
 progress. For fresh grasps, the skin silenced from a fraction f of the trial's bins on, the
 accuracy of (a) the fallback on the trial without the skin (what the live runner does: it
-re-feeds the trial in progress to the fallback), (b) the main model on the partly silenced
-trial, (c) the more confident of the two (calibrated confidences). Trials are cut to the
-shortest folder's bins.
+re-fed the trial in progress to the fallback before live.decision.JointDecision), (b) the
+main model on the partly silenced trial, (c) the more confident of the two (calibrated
+confidences), (d) the main model on the bins before the loss alone, (e) (d)'s probabilities
+times the fallback's, renormalised (JointDecision: what the runner does now). Trials are cut
+to the shortest folder's bins.
 
     python docs/evaluation/snn-recipe/loss_in_progress.py neurohand-demo/model.pt \\
         neurohand-demo/model-no-skin.pt TEST [TEST ...]
@@ -31,14 +33,20 @@ def main(main_path, fallback_path, folders):
     y = np.concatenate([t.y for t in tests])
     p_fallback = fallback.predict_proba(X[:, keep])
     print("fallback, the skin absent: %.3f" % (p_fallback.argmax(1) == y).mean())
-    for f in (0.0, 0.25, 0.5, 0.75, 1.0):
+    for f in (0.0, 0.25, 0.5, 0.6, 0.75, 0.9, 1.0):
+        cut = int(f * bins)
         silenced = X.copy()
-        silenced[:, skin, int(f * bins) :] = 0
+        silenced[:, skin, cut:] = 0
         p_main = main_classifier.predict_proba(silenced)
         either = np.where(p_main.max(1) >= p_fallback.max(1), p_main.argmax(1),
                           p_fallback.argmax(1))  # fmt: skip
-        print("skin lost at %.2f of the trial: main %.3f, the more confident %.3f"
-              % (f, (p_main.argmax(1) == y).mean(), (either == y).mean()))  # fmt: skip
+        # before any bin the main model has no output spike: uniform, as live
+        p_before = main_classifier.predict_proba(X[:, :, :cut]) if cut else np.ones_like(p_main)
+        joint = p_before * p_fallback
+        print("skin lost at %.2f of the trial: main %.3f, the more confident %.3f, main on the "
+              "bins before %.3f, the two multiplied %.3f"
+              % (f, (p_main.argmax(1) == y).mean(), (either == y).mean(),
+                 (p_before.argmax(1) == y).mean(), (joint.argmax(1) == y).mean()))  # fmt: skip
 
 
 if __name__ == "__main__":
