@@ -244,6 +244,21 @@ def test_a_lost_sensors_fallback_model_takes_over_from_the_trials_start():
         LiveRunner(*_fingertip_model("proprio"), fallbacks={"skin": fallback})
 
 
+def test_a_cancelled_trial_at_a_loss_leaves_the_fallback():
+    from neurohand.live.decision import JointDecision, SubsetClassifier
+    from neurohand.live.runner import LiveRunner
+
+    runner = LiveRunner(*_fingertip_model("all", seed=6),
+                        fallbacks={"skin": _fingertip_model("fingertip", seed=1)})  # fmt: skip
+    runner.t0 = 0.0
+    runner._on_segment("start", 0.5, 1.5)
+    runner.add_source("skin", _Lost())
+    runner._check_sources(2.0)
+    assert isinstance(runner.live, JointDecision)
+    runner._on_segment("cancel", 2.5, 2.5)
+    assert isinstance(runner.live, SubsetClassifier) and runner.trial is None
+
+
 class _Opinion:
     """A classifier stand-in whose probabilities are given."""
 

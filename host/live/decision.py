@@ -11,8 +11,8 @@ model's on the bins it had before the loss, and the fallback's (a model trained 
 source) on the whole trial without it. JointDecision multiplies their class probabilities
 (a product of experts, renormalised): where the main model had little of the trial its
 probabilities are near uniform and the fallback decides; where it had most of it, it weighs
-in (docs/evaluation/snn-recipe, twelfth round: on fresh grasps at least as accurate as the
-better of the two, within a point, wherever in the trial the skin was lost).
+in (docs/evaluation/snn-recipe, twelfth round: on fresh grasps within 1.5 points of the
+better of the two wherever in the trial the skin was lost, above both at half).
 """
 
 import numpy as np

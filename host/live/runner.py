@@ -260,8 +260,6 @@ class LiveRunner:
         return np.concatenate(parts, axis=1)
 
     def _on_segment(self, kind, t, now):
-        if kind in ("start", "cancel") and self._next_live is not None:
-            self.live, self._next_live = self._next_live, None
         if kind == "start":
             self.live.reset()
             self._fed = []
@@ -270,7 +268,7 @@ class LiveRunner:
             self.on_event("start", dict(self.trial))
             self._feed(self._bins_since(max(0.0, t)), now)
         elif kind == "cancel":
-            self.trial = None
+            self._trial_over()
             self.on_event("cancel", {"t": t})
         elif kind == "end" and self.trial is not None:
             self.trial["release_s"] = t
@@ -294,8 +292,11 @@ class LiveRunner:
         info = self._emit_decision("final", now)
         self.trials.append(info)
         self.trial_inputs.append(np.concatenate(self._fed, axis=1) if self._fed else None)
+        self._trial_over()
+
+    def _trial_over(self):
         self.trial = None
-        if self._next_live is not None:
+        if self._next_live is not None:  # the trial a lost source interrupted: the fallback's now
             self.live, self._next_live = self._next_live, None
 
     def _emit_decision(self, kind, now):
