@@ -339,6 +339,10 @@ def test_runner_segments_a_grasp_and_feeds_the_offline_bins():
     off = runner.segmenter.params.off
     release = 4.5 - 3 / np.pi * np.arcsin(off / 4)
     assert release - 0.1 < final["release_s"] <= release
+    # contact: the first sample 1.5 N above the rest level, on the samples' clock
+    lead = runner.segmenter.params.lead_s
+    assert final["contact_s"] == pytest.approx(final["window_start_s"] + lead)
+    assert final["contact_s"] in t and final["contact_s"] <= final["onset_s"]
     assert final["decision"] in ("mug", "can")
     # what the classifier was fed are the bins an offline encoding of the samples gives
     spikes = encode_trial({"fingertip": (t, forces)}, 6.0)

@@ -220,12 +220,12 @@ def _result(trials, lines, model, played, elapsed_s):
         true = t.get("true")
         stable = None
         if line is not None and true in classes:
-            stable = time_to_stable(line, classes.index(true), t["onset_s"])
+            stable = time_to_stable(line, classes.index(true), t["contact_s"])
         predictions.append({
             "true": true, "predicted": decided(t), "at_release": t["decision"],
             "confidence": t["early"]["confidence"] if "early" in t else t["confidence"],
             "release_confidence": t["confidence"], "latency_ms": t["decision_latency_ms"],
-            "decided_after_contact_s": (t["early"]["t"] - t["onset_s"]) if "early" in t
+            "decided_after_contact_s": (t["early"]["t"] - t["contact_s"]) if "early" in t
             else None,
             "time_to_stable_s": stable,
         })  # fmt: skip
@@ -277,13 +277,13 @@ def _plot_timelines(path, trials, lines, result, classes):
     for k, (t, line, p) in enumerate(zip(trials, lines, result["predictions"])):
         ax = axes.ravel()[k]
         if line is not None:
-            x = line.t_s - t["onset_s"]
+            x = line.t_s - t["contact_s"]
             right = np.array([classes[d] == p["true"] for d in line.decision])
             ax.scatter(x, line.confidence, s=3, c=np.where(right, "tab:green", "tab:red"))
-        ax.axvline(t["window_start_s"] - t["onset_s"], color="0.6", lw=0.8, ls=":")
+        ax.axvline(t["window_start_s"] - t["contact_s"], color="0.6", lw=0.8, ls=":")
         ax.axvline(0.0, color="0.3", lw=0.8)
-        ax.axvline(t["release_s"] - t["onset_s"], color="tab:blue", lw=0.8, ls="--")
-        ax.axvline(t["t"] - t["onset_s"], color="k", lw=0.8, ls="-.")
+        ax.axvline(t["release_s"] - t["contact_s"], color="tab:blue", lw=0.8, ls="--")
+        ax.axvline(t["t"] - t["contact_s"], color="k", lw=0.8, ls="-.")
         ax.set_ylim(0, 1)
         ax.set_title("%d: %s%s" % (k + 1, p["true"], "" if p["predicted"] == p["true"]
                                    else " (%s)" % p["predicted"]), fontsize=7)  # fmt: skip

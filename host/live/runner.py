@@ -263,7 +263,10 @@ class LiveRunner:
         if kind == "start":
             self.live.reset()
             self._fed = []
-            self.trial = {"index": len(self.trials), "window_start_s": t, "onset_s": now,
+            # contact_s: the onset sample's time (the samples' and bins' clock); onset_s:
+            # when the loop saw it
+            self.trial = {"index": len(self.trials), "window_start_s": t,
+                          "contact_s": self.segmenter.onset_s, "onset_s": now,
                           "onset_clock_s": self.t0 + now}  # fmt: skip
             self.on_event("start", dict(self.trial))
             self._feed(self._bins_since(max(0.0, t)), now)
