@@ -4,7 +4,8 @@ unix port and the emulated DAQ and skin, as the demo does) with the demo's model
 encodes the same grasps offline from their clean streams (the training sets' encoder, the
 host's spindle draws, DRAWS seeds) and decides them on the live trials' own windows and
 contacts. Prints the accuracy and the median time from contact to a stable right decision
-of each, and the spike totals per input group, live against offline.
+of each, and the spike totals per input group (the spindles' Ia and II apart), live against
+offline.
 
     python docs/evaluation/snn-recipe/live_vs_offline.py neurohand-demo/model.pt 42 3
 """
@@ -44,7 +45,9 @@ def main(model_path, trials, draws):
     bin_ms = float(model["inputs"]["bin_ms"])
     names, groups = input_neurons()
     rows = {c: k for k, c in enumerate(channels)}
-    group_of = np.array([groups[names.index(c)] for c in channels])
+    # the spindles' two afferents apart ("stretch<i>.Ia", "stretch<i>.II")
+    group_of = np.array([groups[names.index(c)] if groups[names.index(c)] != "proprio"
+                         else "proprio " + c.rsplit(".", 1)[1] for c in channels])  # fmt: skip
     hand = SimulatedHand.random(trials, LIVE_SEED)
     with SimulatedHandLink(hand, seed=11) as link:
         printer = Printer(False, truth=sim_truth(hand, link, model), out=io.StringIO())
@@ -78,7 +81,7 @@ def main(model_path, trials, draws):
               % (name, sum(r for r, _ in judged), len(judged), np.median(stable)))  # fmt: skip
     for g, (live_n, offline_n) in totals.items():
         ratio = live_n / max(offline_n, 1)
-        print("%-11s spikes live %d, offline %d (%.3f)" % (g, live_n, offline_n, ratio))
+        print("%-12s spikes live %d, offline %d (%.3f)" % (g, live_n, offline_n, ratio))
 
 
 if __name__ == "__main__":
