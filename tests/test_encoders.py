@@ -3,13 +3,14 @@ bit), the dynamics the paper relies on, the documented gains, streaming against 
 the differentiator neuron."""
 
 import math
+from array import array
 
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from neurohand.encoders import currents, izhikevich
+from neurohand.encoders import currents, izhikevich, spindle
 from neurohand.encoders.differentiator import (
     Differentiator,
     differentiate,
@@ -19,7 +20,7 @@ from neurohand.encoders.differentiator import (
 from neurohand.encoders.exp64 import exp64
 from neurohand.encoders.hand import HandEncoder, encode_trial
 from neurohand.encoders.izhikevich import RA, SA, Population, simulate, simulate_reference
-from neurohand.encoders.spindle import DEFAULT_PARAMS, encode_stretch
+from neurohand.encoders.spindle import DEFAULT_PARAMS, TICK_US, encode_stretch
 from neurohand.layout import Layout
 
 
@@ -488,3 +489,43 @@ def test_spindles_are_silent_at_rest_and_recruited_by_stretch():
     for afferent, kind in ((0, "ia"), (1, "ii")):
         expected = DEFAULT_PARAMS[kind + "_length_hz_per_mm"] * stretch_mm * (t[-1] - t[0])
         assert abs(np.sum(neuron == afferent) - expected) < 4 * math.sqrt(expected)
+
+
+def test_spindle_spikes_keep_the_device_frames_one_spike_per_tick():
+    """What the host encodes is what the hand sends: the encoder's emitted spikes, put through
+    the firmware's own window ring (firmware/windows.py, which merges a neuron's second spike
+    in a tick), are encode_stretch's spikes exactly; at a flexed finger's II rates that
+    merge removes several per cent of them."""
+    t = np.arange(0, 3, 1 / 150)
+    lengths = np.clip(np.stack([np.sin(t * (1 + k)) ** 2 for k in range(5)], 1), 0, 1)
+    emitted_neuron, emitted_tick = spindle.emitted_spikes(t, lengths, seed=4)
+
+    sent = []
+
+    class Sender:
+        def send_spikes(self, t0, window):
+            for neuron in range(window.n_neurons):
+                base = neuron * window.window
+                for j in range(window.counts[neuron]):
+                    sent.append((t0 + window.positions[base + j], neuron))
+
+    windows = spindle._load_firmware_module("windows")
+    window_ticks = 20
+    ring = windows.WindowRing(10, window_ticks, depth=2, sender=Sender())
+    period_ticks = 1e6 / 150 / TICK_US
+    for k in range(len(t)):  # sample by sample, as the firmware's loop places and sends them
+        end = (k + 1) * period_ticks
+        batch = (emitted_tick >= k * period_ticks) & (emitted_tick < end)
+        ring.add_spikes(
+            bytearray(emitted_neuron[batch].tolist()), array("i", emitted_tick[batch].tolist()),
+            int(batch.sum()),
+        )  # fmt: skip
+        ring.flush_before(int(end))
+    ring.flush_before(int(emitted_tick.max()) + 2 * window_ticks)
+    device = sorted(sent)
+
+    neuron, time_s = encode_stretch(t, lengths, seed=4)
+    host = [(int(round((s - t[0]) * 1e6 / TICK_US)), int(n)) for n, s in zip(neuron, time_s)]
+    assert ring.dropped > 0.03 * len(emitted_neuron)
+    assert sorted(host) == device
+    assert len(host) == len(emitted_neuron) - ring.dropped
