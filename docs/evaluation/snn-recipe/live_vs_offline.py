@@ -38,26 +38,43 @@ def offline_counts(trial, draw_seed, start_s, window_start_s, n, names, rows, bi
     return bin_spikes(row[keep], t[keep], len(rows), n, bin_ms).astype(np.float32)
 
 
-def main(model_path, trials, draws):
+def load_model(model_path):
+    """(model, classifier, bin_ms, input names, their groups, the model's row of each input
+    channel), torch on one thread as live."""
     torch.set_num_threads(1)
     model, classifier = modelfile.load(model_path)
-    classes, channels = model["classes"], model["inputs"]["channels"]
-    bin_ms = float(model["inputs"]["bin_ms"])
     names, groups = input_neurons()
-    rows = {c: k for k, c in enumerate(channels)}
-    # the spindles' two afferents apart ("stretch<i>.Ia", "stretch<i>.II")
-    group_of = np.array([groups[names.index(c)] if groups[names.index(c)] != "proprio"
-                         else "proprio " + c.rsplit(".", 1)[1] for c in channels])  # fmt: skip
+    rows = {c: k for k, c in enumerate(model["inputs"]["channels"])}
+    return model, classifier, float(model["inputs"]["bin_ms"]), names, groups, rows
+
+
+def play_live(model, classifier, trials):
+    """The demo's live grasps played with the model: (hand, runner, shift), with hand time +
+    shift = the session clock."""
     hand = SimulatedHand.random(trials, LIVE_SEED)
     with SimulatedHandLink(hand, seed=11) as link:
         printer = Printer(False, truth=sim_truth(hand, link, model), out=io.StringIO())
         runner, _ = run_live(model, classifier, link.ports, hand.duration_s + 2.0, printer)
-        shift = link.origin_s - runner.t0  # hand time + shift = the session clock
+        return hand, runner, link.origin_s - runner.t0
+
+
+def scheduled_index(hand, shift, live):
+    """The index of the hand's trial that a live trial's window belongs to."""
+    return min(range(len(hand.schedule)), key=lambda j: abs(
+        hand.schedule[j].start_s + shift - live["window_start_s"]))  # fmt: skip
+
+
+def main(model_path, trials, draws):
+    model, classifier, bin_ms, names, groups, rows = load_model(model_path)
+    classes, channels = model["classes"], model["inputs"]["channels"]
+    # the spindles' two afferents apart ("stretch<i>.Ia", "stretch<i>.II")
+    group_of = np.array([groups[names.index(c)] if groups[names.index(c)] != "proprio"
+                         else "proprio " + c.rsplit(".", 1)[1] for c in channels])  # fmt: skip
+    hand, runner, shift = play_live(model, classifier, trials)
     results = {"live": []}
     totals = {g: [0.0, 0.0] for g in sorted(set(group_of))}
     for k, (live, fed) in enumerate(zip(runner.trials, runner.trial_inputs)):
-        scheduled = min(range(len(hand.schedule)), key=lambda j: abs(
-            hand.schedule[j].start_s + shift - live["window_start_s"]))  # fmt: skip
+        scheduled = scheduled_index(hand, shift, live)
         trial = hand.trials[scheduled]
         true = classes.index(trial.labels["object"])
 

@@ -12,26 +12,24 @@ neurons' spike totals.
 
 import copy
 import dataclasses
-import io
 import sys
 from pathlib import Path
 
 import numpy as np
-import torch
 
-from hil_sim.live_hand import SimulatedHand
-from hil_sim.live_run import SimulatedHandLink
 from hil_sim.send_on_delta import SendOnDelta
 from hil_sim.skin import HEARTBEAT_SLACK_S, Thresholds, thresholds_in_counts
-from neurohand.cli.run import Printer, run_live, sim_truth
-from neurohand.encoders.trial import input_neurons
 from neurohand.layout import SKIN_RATE_HZ
 from neurohand.live.timeline import time_to_stable, timeline
 from neurohand.sensors.skin import ACCEL_G_PER_COUNT, DEFAULT_FORCE_COUNTS_PER_N, TEMP_C_PER_COUNT
-from neurohand.training import modelfile
 
 sys.path.insert(0, str(Path(__file__).parent))
-from live_vs_offline import LIVE_SEED, offline_counts  # noqa: E402
+from live_vs_offline import (  # noqa: E402
+    load_model,
+    offline_counts,
+    play_live,
+    scheduled_index,
+)
 
 HEARTBEAT_S = 0.1  # the emulated cells' default
 COUNTS_PER_UNIT = np.repeat(
@@ -76,18 +74,10 @@ def as_emulated(trial, rng, resample=True, quantise=True):
 
 
 def main(model_path, trials):
-    torch.set_num_threads(1)
-    model, classifier = modelfile.load(model_path)
+    model, classifier, bin_ms, names, groups, rows = load_model(model_path)
     classes, channels = model["classes"], model["inputs"]["channels"]
-    bin_ms = float(model["inputs"]["bin_ms"])
-    names, groups = input_neurons()
-    rows = {c: k for k, c in enumerate(channels)}
     accel = np.array([groups[names.index(c)] == "skin-accel" for c in channels])
-    hand = SimulatedHand.random(trials, LIVE_SEED)
-    with SimulatedHandLink(hand, seed=11) as link:
-        printer = Printer(False, truth=sim_truth(hand, link, model), out=io.StringIO())
-        runner, _ = run_live(model, classifier, link.ports, hand.duration_s + 2.0, printer)
-        shift = link.origin_s - runner.t0  # hand time + shift = the session clock
+    hand, runner, shift = play_live(model, classifier, trials)
     rng = np.random.default_rng(5)
     ways = {
         "offline": {},
@@ -98,8 +88,7 @@ def main(model_path, trials):
     judged = {"live": [], **{name: [] for name in ways}}
     accel_spikes = dict.fromkeys(judged, 0.0)
     for k, (live, fed) in enumerate(zip(runner.trials, runner.trial_inputs)):
-        j = min(range(len(hand.schedule)), key=lambda j: abs(
-            hand.schedule[j].start_s + shift - live["window_start_s"]))  # fmt: skip
+        j = scheduled_index(hand, shift, live)
         trial, start = hand.trials[j], hand.schedule[j].start_s + shift
         true = classes.index(trial.labels["object"])
         inputs = {"live": fed}
