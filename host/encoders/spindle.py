@@ -66,7 +66,6 @@ def emitted_spikes(times_s, lengths, params=None, seed=0):
     tick) arrays, ticks of TICK_US from times_s[0], in time order per neuron."""
     times_s = np.asarray(times_s, dtype=np.float64)
     lengths = np.asarray(lengths, dtype=np.float64)
-    sink = _Sink()
     if len(times_s) < 2:
         return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
     period_us = int(round(np.median(np.diff(times_s)) * 1e6))
@@ -74,6 +73,7 @@ def emitted_spikes(times_s, lengths, params=None, seed=0):
     random.seed(seed)  # before the encoder exists: its constructor draws its first intervals
     try:
         encoder = _spindle.SpindleEncoder(lengths.shape[1], params or DEFAULT_PARAMS, period_us)
+        sink = _Sink()
         q12 = np.round(lengths * 4096).astype(int).tolist()
         present = bytearray([1] * lengths.shape[1])
         start_us = times_s[0] * 1e6
