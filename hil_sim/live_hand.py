@@ -6,15 +6,18 @@ simulated Bend Labs sensors read.
 Between trials (and before the first) the hand is open and empty: fingertip forces and skin
 forces are what the next trial starts with (its offsets and noise), temperatures and
 accelerations its first values, the stretch its first sample. Within a trial every signal is
-the trial's own samples: held (the skin, event driven) or linearly interpolated (fingertip,
-stretch), so the emulators resample them at their own clocks.
+the trial's own samples: the fingertip forces and the stretch linearly interpolated, so that
+the DAQ and the firmware sample them at their own clocks as they would a real hand; the skin
+cells' packets replayed as the trial holds them (they are already the cells' send-on-delta
+output), with heartbeats in the gaps.
 """
 
 from dataclasses import dataclass
 
 import numpy as np
 
-from .grasp import make_trial, trial_specs
+from .grasp import HEARTBEAT_S, make_trial, trial_specs
+from .skin import Replay
 from .traces import TRACE_RATE_HZ
 
 STRETCH_FULL_MM = 13.0  # the grasp world's full flexion (grasp.STRETCH_MM_PER_DEG x 100 deg)
@@ -96,6 +99,30 @@ class SimulatedHand:
             return tuple(v[0:3]), tuple(v[3:6]), tuple(v[6:8])
 
         return source
+
+    def skin_replay(self, cell, extra_s=5.0):
+        """The packets one cell sends over the session (EmulatedSkin): each trial's samples of
+        the cell at their session times; between trials (and before the first, and for
+        `extra_s` after the last) the value the hand holds there, sent as the gap starts and
+        then as heartbeats every HEARTBEAT_S."""
+        times, values = [], []
+        gap_from, held = 0.0, None
+        for scheduled, trial in zip(self.schedule, self.trials):
+            s = trial.streams["skin"]
+            rows = np.flatnonzero(s.source == cell)
+            if not len(rows):
+                continue
+            t = scheduled.start_s + s.t[rows]
+            beats = np.arange(gap_from, scheduled.start_s, HEARTBEAT_S)
+            times += [beats, t]
+            values += [np.tile(s.values[rows[0]], (len(beats), 1)), s.values[rows]]
+            gap_from, held = scheduled.end_s, s.values[rows[-1]]
+        if held is None:  # the cell is in no trial: an idle cell, room temperature
+            held = np.array([0, 0, 0, 0, 0, 0, 25.0, 25.0])
+        beats = np.arange(gap_from, self.duration_s + extra_s, HEARTBEAT_S)
+        times.append(beats)
+        values.append(np.tile(held, (len(beats), 1)))
+        return Replay(np.concatenate(times), np.concatenate(values).astype(np.float64))
 
     def stretch_trace(self, rate_hz=TRACE_RATE_HZ, extra_s=5.0):
         """(angle_deg, stretch_mm) arrays (samples, 5) over the whole session, for

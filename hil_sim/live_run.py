@@ -56,7 +56,7 @@ class SimulatedHandLink:
         self.device = SimulatedDevice(work, world, self.interpreter)
         self.origin_s = t0_us * 1e-6
         self.optoforce = EmulatedOptoForce(lambda t: self.hand.fingertip(t), seed=self.seed)
-        self.skin = EmulatedSkin({c: self.hand.skin_source(c) for c in SKIN_CELL_IDS},
+        self.skin = EmulatedSkin({c: self.hand.skin_replay(c) for c in SKIN_CELL_IDS},
                                  seed=self.seed)  # fmt: skip
         self.device.start()
         self.optoforce.start(t0=self.origin_s)

@@ -5,11 +5,17 @@ as UDP datagrams to an address on this machine.
     skin = EmulatedSkin({1: cell_source, 2: ...}).start()            # over a pty: skin.port
     skin = EmulatedSkin(sources, transport="udp", udp_address=reader.udp_address).start()
 
-Each cell's source(t) returns (forces N (3,), acceleration g (3,), temperatures C (2,)) at
-device time t (s since start()). Every 1 / rate_hz s each cell samples its source and
-quantises it to the packet's counts; it sends a packet only when one count changed by more
-than its threshold since the cell's last packet, or when `heartbeat_ms` have passed since
-then. `tick(t)` is that decision for one instant (the thread calls it; tests may too).
+A cell's source is one of two kinds:
+- a callable source(t) -> (forces N (3,), acceleration g (3,), temperatures C (2,)) at device
+  time t (s since start()): every 1 / rate_hz s the cell samples it and quantises it to the
+  packet's counts, and sends a packet only when one count changed by more than its threshold
+  since the cell's last packet, or when `heartbeat_ms` have passed since then;
+- a `Replay` of samples the cell already sent (a simulated trial's skin stream, which went
+  through the same send-on-delta where it was made, or a recording): each goes out as one
+  packet at its own time, quantised, and is not decided on again. Sampling an event stream a
+  second time, on another clock, would hold each value up to a period and re-decide it on
+  rounded values: a chain no real cell has.
+`tick(t)` sends what is due at one instant (the thread calls it; tests may too).
 
 Faults, for the next packet(s): "bad_crc" (the CRC off by one), "truncated" (the packet cut
 short), "bad_header" (an unknown version), "bad_cell" (an extra, well-formed packet from
@@ -76,6 +82,19 @@ def thresholds_in_counts(thresholds, counts_per_n):
     )
 
 
+@dataclass(frozen=True)
+class Replay:
+    """A cell's sent samples: times (n,) ascending, device s; values (n, 8) 3 forces N,
+    3 accelerations g, 2 temperatures C."""
+
+    times: np.ndarray
+    values: np.ndarray
+
+    def __post_init__(self):
+        if len(self.times) != len(self.values) or np.any(np.diff(self.times) < 0):
+            raise ValueError("a skin Replay needs one ascending time per row of values")
+
+
 HEARTBEAT_SLACK_S = 1e-9  # the device clock is a float sum of periods: its rounding
 
 
@@ -88,10 +107,21 @@ class _Cell:
             thresholds_in_counts(thresholds, counts_per_n), heartbeat_s, HEARTBEAT_SLACK_S
         )
         self.seq = 0
+        self.replay = source if isinstance(source, Replay) else None
+        self.replayed = 0  # of the replay's samples, how many went out
+
+    def next_replay_s(self):
+        """Device time of the replay's next sample (inf after the last, or if no replay)."""
+        if self.replay is None or self.replayed >= len(self.replay.times):
+            return float("inf")
+        return float(self.replay.times[self.replayed])
 
     def counts(self, t):
         """The source at t as the packet's counts: forces, accelerations, temperatures."""
         forces, accel, temps = self.source(t)
+        return self.quantise(forces, accel, temps)
+
+    def quantise(self, forces, accel, temps):
         force = np.clip(np.rint(np.asarray(forces, float) * self.counts_per_n), 0, 0xFFFF)
         acc = np.clip(np.rint(np.asarray(accel, float) / ACCEL_G_PER_COUNT), -32768, 32767)
         temp = np.clip(np.rint(np.asarray(temps, float) / TEMP_C_PER_COUNT), -32768, 32767)
@@ -120,8 +150,8 @@ class EmulatedSkin(Emulator):
             raise ValueError("transport must be one of %s, not %r" % (TRANSPORTS, transport))
         if transport == "udp" and udp_address is None:
             raise ValueError("a UDP skin needs udp_address, the (host, port) it sends to")
-        if not sources or not all(callable(s) for s in sources.values()):
-            raise ValueError("sources must map each cell id to a callable source(t)")
+        if not sources or not all(callable(s) or isinstance(s, Replay) for s in sources.values()):
+            raise ValueError("sources must map each cell id to a callable source(t) or a Replay")
         bad = [c for c in sources if not (isinstance(c, int) and 0 <= c <= MAX_CELL_ID)]
         if bad:
             raise ValueError("skin cell ids must be 0..%d, not %r" % (MAX_CELL_ID, bad))
@@ -155,30 +185,43 @@ class EmulatedSkin(Emulator):
 
     # --- the cells -----------------------------------------------------------------------
 
-    def tick(self, t):
+    def tick(self, t, sample=True):
         """The messages (bytes) sent at device time t, faults applied: first a stray packet
-        for each pending "bad_cell", then one packet per cell that is due."""
-        stamp = int(round(t * 1e6)) & 0xFFFFFFFF
+        for each pending "bad_cell", then the packets that are due: the replayed samples up to
+        t (each stamped with its own time) and, if `sample`, one per sampled cell that is
+        due."""
         with self._lock:
             strays = self._faults.count("bad_cell")
             self._faults = collections.deque(f for f in self._faults if f != "bad_cell")
-        stray = SkinPacket(self.bad_cell_id, 0, stamp, (0, 0, 0), (0, 0, 0), (0, 0))
+        stray = SkinPacket(self.bad_cell_id, 0, _stamp(t), (0, 0, 0), (0, 0, 0), (0, 0))
         out = [self._message(stray, t, "bad_cell") for _ in range(strays)]
-        f, a = SKIN_FORCES, SKIN_FORCES + SKIN_ACCELERATIONS
         for cell in self.cells:
-            counts = cell.counts(t)
-            if not cell.rule.due(t, counts):
+            if cell.replay is not None:
+                while cell.next_replay_s() <= t:
+                    at = cell.next_replay_s()
+                    v = cell.replay.values[cell.replayed]
+                    cell.replayed += 1
+                    out.append(self._packet(cell, at, cell.quantise(v[0:3], v[3:6], v[6:8])))
                 continue
-            packet = SkinPacket(
-                cell.cell_id, cell.seq, stamp, tuple(counts[:f].tolist()),
-                tuple(counts[f:a].tolist()), tuple(counts[a:].tolist()),
-            )  # fmt: skip
-            cell.seq = (cell.seq + 1) & 0xFF
-            cell.rule.sent(t, counts)
-            with self._lock:
-                fault = self._faults.popleft() if self._faults else None
-            out.append(self._message(packet, t, fault))
+            if not sample:
+                continue
+            counts = cell.counts(t)
+            if cell.rule.due(t, counts):
+                cell.rule.sent(t, counts)
+                out.append(self._packet(cell, t, counts))
         return out
+
+    def _packet(self, cell, t, counts):
+        """The message of a cell's packet of `counts` at device time t (the next fault on it)."""
+        f, a = SKIN_FORCES, SKIN_FORCES + SKIN_ACCELERATIONS
+        packet = SkinPacket(
+            cell.cell_id, cell.seq, _stamp(t), tuple(counts[:f].tolist()),
+            tuple(counts[f:a].tolist()), tuple(counts[a:].tolist()),
+        )  # fmt: skip
+        cell.seq = (cell.seq + 1) & 0xFF
+        with self._lock:
+            fault = self._faults.popleft() if self._faults else None
+        return self._message(packet, t, fault)
 
     def _message(self, packet, t, fault):
         """The bytes of a packet, damaged as `fault` says; logged in `sent`."""
@@ -208,18 +251,27 @@ class EmulatedSkin(Emulator):
             self.send_errors += 1
 
     def _run(self):
-        next_t = 0.0
+        sampled = any(cell.replay is None for cell in self.cells)
+        next_sample = 0.0 if sampled else float("inf")
         while not self._stop.is_set():
             now = self.clock() - self._t0
+            next_t = min(next_sample, min(cell.next_replay_s() for cell in self.cells))
             if now < next_t:
+                wait = min(next_t - now, 0.1)  # after the last sample: idle, stoppable
                 if self.pty is not None:
-                    self.pty.read(next_t - now)  # the host sends nothing the cells use
+                    self.pty.read(wait)  # the host sends nothing the cells use
                     self.pty.flush()
                 else:
-                    self._stop.wait(next_t - now)
+                    self._stop.wait(wait)
                 continue
-            for message in self.tick(next_t):
+            for message in self.tick(next_t, sample=next_t >= next_sample):
                 self._send(message)
-            next_t += self.period_s
-            if now - next_t > 0.1:
-                next_t = now  # fell behind (a stalled machine): no burst
+            if next_t >= next_sample:
+                next_sample += self.period_s
+                if now - next_sample > 0.1:
+                    next_sample = now  # fell behind (a stalled machine): no burst
+
+
+def _stamp(t):
+    """A packet's device timestamp: microseconds, wrapping at 32 bits."""
+    return int(round(t * 1e6)) & 0xFFFFFFFF

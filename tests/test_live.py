@@ -665,6 +665,31 @@ def test_train_names_the_trial_whose_calibration_lacks_a_finger(tmp_path, capsys
     assert "trial-00001.npz" in err and "'little' is missing" in err and "Traceback" not in err
 
 
+def test_the_simulated_hand_replays_each_trials_skin_packets_at_their_times():
+    """The live skin sends what the datasets hold: a trial's skin stream is already its
+    cells' send-on-delta output, so each sample goes out once, at the trial's start plus its
+    own time, and in the gaps the held value goes on as heartbeats."""
+    from hil_sim.grasp import HEARTBEAT_S
+    from hil_sim.live_hand import SimulatedHand
+
+    hand = SimulatedHand.random(2, 5, gap_s=1.0)
+    for cell in (1, 6):
+        replay = hand.skin_replay(cell)
+        for scheduled, trial in zip(hand.schedule, hand.trials):
+            s = trial.streams["skin"]
+            rows = np.flatnonzero(s.source == cell)
+            inside = (replay.times >= scheduled.start_s) & (replay.times < scheduled.end_s)
+            assert np.allclose(replay.times[inside], scheduled.start_s + s.t[rows], atol=1e-9)
+            assert np.array_equal(replay.values[inside], s.values[rows])
+        gaps = np.diff(replay.times)
+        assert gaps.min() >= 0 and gaps.max() <= HEARTBEAT_S + 0.005  # one sample's lateness
+        assert replay.times[-1] >= hand.duration_s
+        before_first = replay.times < hand.schedule[0].start_s
+        first_rows = np.flatnonzero(hand.trials[0].streams["skin"].source == cell)
+        held = hand.trials[0].streams["skin"].values[first_rows[0]]
+        assert before_first.sum() >= 9 and np.all(replay.values[before_first] == held)
+
+
 def _lag_s(t, y, hand_t, hand_y, run_s):
     """The delay (s) at which the samples (t, y) received in [0, run_s] best match the
     hand's own signal (hand_t, hand_y), by correlation."""

@@ -12,7 +12,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from hil_sim.optoforce import EmulatedOptoForce
-from hil_sim.skin import EmulatedSkin, Thresholds
+from hil_sim.skin import EmulatedSkin, Replay, Thresholds
 from neurohand.layout import FINGERTIPS, SKIN_CELL_IDS, Layout
 from neurohand.sensors import SensorError
 from neurohand.sensors import optoforce as of
@@ -450,6 +450,35 @@ def test_send_on_delta_decisions():
         assert skin.faults_sent == {"bad_cell": 1, "bad_crc": 1}
     finally:
         skin.stop()
+
+
+def test_a_replayed_cell_sends_each_of_its_samples_once_at_its_own_time():
+    """A Replay is the cell's send-on-delta output already: every sample goes out, even one
+    within the threshold of the last, stamped with its own time and rounded to counts."""
+    times = np.array([0.0, 0.0031, 0.05])
+    values = np.array([[1.0, 0, 0, 0, 0, 1.0, 30.0, 30.0],
+                       [1.0004, 0, 0, 0, 0, 1.0, 30.0, 30.0],  # 0.4 mN: under any threshold
+                       [1.2, 0, 0, 0, 0, 0.5, 29.0, 30.0]])  # fmt: skip
+    sampled = {"calls": 0}
+
+    def cell(t):
+        sampled["calls"] += 1
+        return (0.0, 0.0, 0.0), (0.0, 0.0, 1.0), (30.0, 30.0)
+
+    skin = EmulatedSkin({4: Replay(times, values), 5: cell})
+    try:
+        first = [sk.unpack_packet(m) for m in skin.tick(0.001, sample=False)]
+        assert [(p.cell_id, p.timestamp_us, p.force) for p in first] == [(4, 0, (1000, 0, 0))]
+        assert sampled["calls"] == 0  # not a sampling instant: the sampled cell waits
+        rest = [sk.unpack_packet(m) for m in skin.tick(0.06)]
+        assert [(p.cell_id, p.seq, p.timestamp_us) for p in rest] == [
+            (4, 1, 3100), (4, 2, 50000), (5, 0, 60000)]  # fmt: skip
+        assert rest[1].accel == (0, 0, 512) and rest[1].temp == (2900, 3000)
+        assert [sk.unpack_packet(m).cell_id for m in skin.tick(1.0)] == [5]  # a heartbeat
+    finally:
+        skin.stop()
+    with pytest.raises(ValueError, match="ascending"):
+        Replay(times[::-1], values)
 
 
 # --- end to end over a pty and UDP -----------------------------------------------------------
