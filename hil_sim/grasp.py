@@ -20,9 +20,10 @@ where an object rests on it (objects.py: thermal contact factor), through a 3 s 
 
 Sensors at their native rates and units, each with its own clock phase: 4 OptoForce 3-axis
 (thumb, index, middle, ring) at 350 Hz in N and counts (16037 counts / 40 N, noise 3 mN,
-offset drift 0.02 N/sqrt(s)); 7 skin cells at 250 Hz, send-on-delta (0.02 N, 0.05 g,
-0.1 C, and at least every 100 ms); 5 Bend Labs stretch sensors at 150 Hz (angle deg, noise
-0.1 deg; stretch mm, 0.13 mm per degree of flexion, noise 0.02 mm).
+offset drift 0.02 N/sqrt(s)); 7 skin cells at 250 Hz in the adapter packet's counts
+(1 mN, 1/1024 g, 0.01 C), send-on-delta on those counts (0.02 N, 0.05 g, 0.1 C, and at least
+every 100 ms), as the emulated cells send them (skin.py); 5 Bend Labs stretch sensors at
+150 Hz (angle deg, noise 0.1 deg; stretch mm, 0.13 mm per degree of flexion, noise 0.02 mm).
 
 Trial-to-trial variation: placement and yaw of the object drift as a random walk across the
 30 trials of an object and pose (it is not put back after a release), timing jitter of each
@@ -47,11 +48,10 @@ from neurohand.layout import (
 
 from .generate import generate
 from .objects import FINGERS, OBJECT_TABLE, pose_geometry
-from .send_on_delta import SendOnDelta
-from .skin import Thresholds
+from .skin import Thresholds, cell_rule, from_counts, to_counts
 
 HELP = "the paper's grasp dataset: 14 objects x 3 poses, simulated"
-GENERATOR_VERSION = "grasp-1"
+GENERATOR_VERSION = "grasp-2"  # 2: the skin in the adapter's counts
 STRETCH_RATE_HZ = 150.0
 STRETCH_MM_PER_DEG = 0.13  # Bend Labs sensor along the finger's back: 13 mm at full flexion
 G = 9.81
@@ -66,10 +66,7 @@ OFFSET_DRIFT_N = 0.02  # per sqrt(s)
 CELL_POSITIONS_MM = np.array(
     [[0, 0]] + [[25 * np.cos(a), 25 * np.sin(a)] for a in np.arange(6) * np.pi / 3]
 )
-_THRESHOLDS = Thresholds()  # the emulated cells' (skin.py)
-SEND_ON_DELTA = (_THRESHOLDS.force_n, _THRESHOLDS.accel_g, _THRESHOLDS.temp_c)  # N, g, C
-HEARTBEAT_S = 0.1
-_SKIN_RULE = SendOnDelta(np.repeat(SEND_ON_DELTA, (3, 3, 2)), HEARTBEAT_S)
+SKIN_THRESHOLDS = Thresholds()  # the emulated cells' (skin.py)
 
 
 def add_arguments(parser):
@@ -248,10 +245,14 @@ def _skin_samples(t, timeline, obj, geometry, spec, pose, rng, c):
     return out  # forces clipped at 0: the cells report unsigned counts
 
 
-def send_on_delta(values, times):
-    """Indices of the samples a cell sends (send_on_delta.py's rule on the physical values
-    and float seconds, without slack)."""
-    return _SKIN_RULE.indices(times, values)
+def skin_packets(times, values):
+    """What a cell sends of its samples (times (n,), values (n, 8) physical): (indices of the
+    samples sent, their values as the host reads them). The emulated cells' own chain
+    (skin.py): the values rounded to the adapter packet's counts, send-on-delta on the counts
+    and the device clock, the counts back in physical units."""
+    counts = to_counts(values)
+    keep = cell_rule(SKIN_THRESHOLDS).indices(times, counts)
+    return keep, from_counts(counts[keep])
 
 
 def make_trial(spec):
@@ -280,9 +281,9 @@ def make_trial(spec):
     for c, cell in enumerate(SKIN_CELL_IDS):
         t_cell = clock(SKIN_RATE_HZ)
         values = _skin_samples(t_cell, timeline, obj, geometry, spec, spec["pose"], rng, c)
-        keep = send_on_delta(values, t_cell)
+        keep, sent = skin_packets(t_cell, values)
         rows_t.append(t_cell[keep])
-        rows_v.append(values[keep])
+        rows_v.append(sent)
         rows_src.append(np.full(len(keep), cell))
     order = np.argsort(np.concatenate(rows_t), kind="stable")
     skin_channels = list(SKIN_STREAM_CHANNELS)

@@ -16,8 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .grasp import HEARTBEAT_S, make_trial, trial_specs
-from .skin import Replay
+from .grasp import make_trial, trial_specs
+from .skin import HEARTBEAT_S, Replay
 from .traces import TRACE_RATE_HZ
 
 STRETCH_FULL_MM = 13.0  # the grasp world's full flexion (grasp.STRETCH_MM_PER_DEG x 100 deg)

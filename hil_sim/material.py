@@ -56,7 +56,7 @@ from neurohand.sensors.skin import (
 from . import thermal
 from .generate import generate
 from .send_on_delta import SendOnDelta
-from .skin import Thresholds, thresholds_in_counts
+from .skin import HEARTBEAT_S, Thresholds, thresholds_in_counts
 
 HELP = "the palm pressed on wood, iron, PVC and LDPE samples on a 50 C hot plate"
 SOURCE = "hil_sim.material"
@@ -64,7 +64,6 @@ GENERATOR_VERSION = 1
 DURATION_S = 30.0
 TRIGGER_N = 0.05
 THRESHOLDS = Thresholds()
-HEARTBEAT_S = 0.1
 PERIOD_S = 1.0 / SKIN_RATE_HZ
 HEARTBEAT_TICKS = int(round(HEARTBEAT_S / PERIOD_S))
 PRE_ROLL_S = 0.2  # simulated before the first touch

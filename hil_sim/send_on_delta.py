@@ -5,12 +5,9 @@ material.py).
 A cell sends its first sample, then a sample whose value moved by more than its threshold
 (per channel, |x - x_last| > threshold) since the last sample it sent, or, failing that, the
 first sample at least `heartbeat` after it. Values and thresholds come in one unit, times and
-heartbeat in another, both the caller's: the emulated device compares its packet counts and
-reads a float clock, so it allows `slack` (1e-9 s) for the rounding of that clock; the
-material world counts whole sample ticks; the grasp world compares physical values on float
-seconds with no slack, so where rounding puts 25 sample periods a hair under 0.1 s its
-heartbeat falls one sample later (kept: it made the simulated grasp datasets that every
-figure of the README was measured on).
+heartbeat in another, both the caller's: the emulated cells and the grasp world compare
+packet counts on float seconds (skin.cell_rule), so they allow `slack` (1e-9 s) for the
+rounding of a clock that is a sum of periods; the material world counts whole sample ticks.
 
     rule = SendOnDelta(thresholds, heartbeat)
     if rule.due(t, x): send(x); rule.sent(t, x)        # online, a sample at a time

@@ -62,6 +62,9 @@ class Thresholds:
     temp_c: float = 0.1
 
 
+HEARTBEAT_S = 0.1  # a cell that sees no change sends its values this often
+
+
 @dataclass(frozen=True)
 class SentPacket:
     packet: SkinPacket
@@ -98,14 +101,39 @@ class Replay:
 HEARTBEAT_SLACK_S = 1e-9  # the device clock is a float sum of periods: its rounding
 
 
+def to_counts(values, counts_per_n=DEFAULT_FORCE_COUNTS_PER_N):
+    """Samples (..., 8) in physical units (3 forces N, 3 accelerations g, 2 temperatures C)
+    as the adapter packet's int64 counts, rounded and held to the fields' ranges."""
+    values = np.asarray(values, dtype=np.float64)
+    f, a = SKIN_FORCES, SKIN_FORCES + SKIN_ACCELERATIONS
+    force = np.clip(np.rint(values[..., :f] * counts_per_n), 0, 0xFFFF)
+    acc = np.clip(np.rint(values[..., f:a] / ACCEL_G_PER_COUNT), -32768, 32767)
+    temp = np.clip(np.rint(values[..., a:] / TEMP_C_PER_COUNT), -32768, 32767)
+    return np.concatenate([force, acc, temp], axis=-1).astype(np.int64)
+
+
+def from_counts(counts, counts_per_n=DEFAULT_FORCE_COUNTS_PER_N):
+    """Packet counts (..., 8) in physical units, as the host's reader converts them
+    (neurohand.sensors.skin.to_physical)."""
+    counts = np.asarray(counts, dtype=np.float64)
+    f, a = SKIN_FORCES, SKIN_FORCES + SKIN_ACCELERATIONS
+    return np.concatenate([counts[..., :f] / counts_per_n, counts[..., f:a] * ACCEL_G_PER_COUNT,
+                           counts[..., a:] * TEMP_C_PER_COUNT], axis=-1)  # fmt: skip
+
+
+def cell_rule(thresholds=Thresholds(), counts_per_n=DEFAULT_FORCE_COUNTS_PER_N,
+              heartbeat_s=HEARTBEAT_S):  # fmt: skip
+    """A cell's send-on-delta rule (send_on_delta.py) on its packet counts and device clock."""
+    return SendOnDelta(thresholds_in_counts(thresholds, counts_per_n), heartbeat_s,
+                       HEARTBEAT_SLACK_S)  # fmt: skip
+
+
 class _Cell:
     def __init__(self, cell_id, source, counts_per_n, thresholds, heartbeat_s):
         self.cell_id = cell_id
         self.source = source
         self.counts_per_n = counts_per_n
-        self.rule = SendOnDelta(
-            thresholds_in_counts(thresholds, counts_per_n), heartbeat_s, HEARTBEAT_SLACK_S
-        )
+        self.rule = cell_rule(thresholds, counts_per_n, heartbeat_s)
         self.seq = 0
         self.replay = source if isinstance(source, Replay) else None
         self.replayed = 0  # of the replay's samples, how many went out
@@ -122,10 +150,7 @@ class _Cell:
         return self.quantise(forces, accel, temps)
 
     def quantise(self, forces, accel, temps):
-        force = np.clip(np.rint(np.asarray(forces, float) * self.counts_per_n), 0, 0xFFFF)
-        acc = np.clip(np.rint(np.asarray(accel, float) / ACCEL_G_PER_COUNT), -32768, 32767)
-        temp = np.clip(np.rint(np.asarray(temps, float) / TEMP_C_PER_COUNT), -32768, 32767)
-        return np.concatenate([force, acc, temp]).astype(np.int64)
+        return to_counts(np.concatenate([forces, accel, temps]), self.counts_per_n)
 
 
 class EmulatedSkin(Emulator):
@@ -140,7 +165,7 @@ class EmulatedSkin(Emulator):
         rate_hz=SKIN_RATE_HZ,
         force_counts_per_n=DEFAULT_FORCE_COUNTS_PER_N,
         thresholds=Thresholds(),
-        heartbeat_ms=100.0,
+        heartbeat_ms=HEARTBEAT_S * 1e3,
         bad_cell_id=BROADCAST_ID,
         seed=0,
         history=100_000,

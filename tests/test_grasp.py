@@ -83,18 +83,40 @@ def test_weight_and_softness_show(specs):
     assert stretch.max() > rigid_close + 0.5
 
 
-def test_skin_is_send_on_delta(specs):
+def test_skin_is_the_cells_packets_sent_on_delta(specs):
+    """The skin stream holds what the adapter delivers: whole packet counts, sent on delta
+    on those counts; replayed through the emulated cells, every sample comes out as it is."""
+    from hil_sim.skin import (
+        HEARTBEAT_S,
+        EmulatedSkin,
+        Replay,
+        from_counts,
+        thresholds_in_counts,
+        to_counts,
+    )
+    from neurohand.sensors import skin as sk
+
     trial, _ = _trial(specs, "coffee_can", "top")
     skin = trial.streams["skin"]
-    limit = np.repeat(grasp.SEND_ON_DELTA, (3, 3, 2))
+    counts = to_counts(skin.values)
+    assert np.array_equal(from_counts(counts).astype(np.float32), skin.values)
+    limit = thresholds_in_counts(grasp.SKIN_THRESHOLDS, sk.DEFAULT_FORCE_COUNTS_PER_N)
     for cell in range(1, 8):
         rows = skin.source == cell
-        t, v = skin.t[rows], skin.values[rows].astype(np.float64)
+        t = skin.t[rows]
         gaps = np.diff(t)
-        assert gaps.min() > 0.9 / 250 and gaps.max() < grasp.HEARTBEAT_S + 2 / 250
-        changed = np.any(np.abs(np.diff(v, axis=0)) > limit - 1e-4, axis=1)  # float32 rows
-        assert np.all(changed | (gaps >= grasp.HEARTBEAT_S - 1e-9))
+        assert gaps.min() > 0.9 / 250 and gaps.max() < HEARTBEAT_S + 2 / 250
+        changed = np.any(np.abs(np.diff(counts[rows], axis=0)) > limit, axis=1)
+        assert np.all(changed | (gaps >= HEARTBEAT_S - 1e-9))
     assert len(skin.t) < 7 * 250 * trial.duration_s * 0.9  # fewer than periodic sending
+    rows = skin.source == 3
+    emulated = EmulatedSkin({3: Replay(skin.t[rows], skin.values[rows])})
+    try:
+        packets = [sk.unpack_packet(m) for m in emulated.tick(trial.duration_s)]
+    finally:
+        emulated.stop()
+    sent = [np.concatenate(sk.to_physical(p)) for p in packets]
+    assert np.array_equal(np.array(sent, dtype=np.float32), skin.values[rows])
 
 
 def test_trials_are_deterministic(specs):

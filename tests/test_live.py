@@ -669,8 +669,8 @@ def test_the_simulated_hand_replays_each_trials_skin_packets_at_their_times():
     """The live skin sends what the datasets hold: a trial's skin stream is already its
     cells' send-on-delta output, so each sample goes out once, at the trial's start plus its
     own time, and in the gaps the held value goes on as heartbeats."""
-    from hil_sim.grasp import HEARTBEAT_S
     from hil_sim.live_hand import SimulatedHand
+    from hil_sim.skin import HEARTBEAT_S
 
     hand = SimulatedHand.random(2, 5, gap_s=1.0)
     for cell in (1, 6):

@@ -1,11 +1,12 @@
 """Issue 15's live delay, the skin's share: plays the demo's live grasps (as live_vs_offline.py
 does) and decides the same grasps offline on the live trials' windows, their skin streams
 given four ways: as the dataset holds them (the cells' send-on-delta samples, in physical
-units); re-sampled and quantised as the emulated cells do live (hil_sim/skin.py: the held
-trial samples read on a 250 Hz clock of another phase, rounded to the packet's counts, sent
-on delta again in counts); quantised only; re-sampled only. Prints the accuracy and the
-median time from contact to a stable right decision of each, and the skin acceleration
-neurons' spike totals.
+units); re-sampled and quantised as the emulated cells did live until they replayed the
+trials' packets (the held trial samples read on a 250 Hz clock of another phase, rounded to
+the packet's counts, sent on delta again in counts); quantised only; re-sampled only. Prints
+the accuracy and the median time from contact to a stable right decision of each, and the
+skin acceleration neurons' spike totals. (Since the simulated skin is in counts, grasp-2,
+"quantised only" is the dataset's stream itself.)
 
     python docs/evaluation/snn-recipe/skin_chain.py neurohand-demo/model.pt 42
 """
@@ -18,10 +19,16 @@ from pathlib import Path
 import numpy as np
 
 from hil_sim.send_on_delta import SendOnDelta
-from hil_sim.skin import HEARTBEAT_SLACK_S, Thresholds, thresholds_in_counts
+from hil_sim.skin import (
+    HEARTBEAT_S,
+    HEARTBEAT_SLACK_S,
+    Thresholds,
+    cell_rule,
+    from_counts,
+    to_counts,
+)
 from neurohand.layout import SKIN_RATE_HZ
 from neurohand.live.timeline import time_to_stable, timeline
-from neurohand.sensors.skin import ACCEL_G_PER_COUNT, DEFAULT_FORCE_COUNTS_PER_N, TEMP_C_PER_COUNT
 
 sys.path.insert(0, str(Path(__file__).parent))
 from live_vs_offline import (  # noqa: E402
@@ -29,11 +36,6 @@ from live_vs_offline import (  # noqa: E402
     offline_counts,
     play_live,
     scheduled_index,
-)
-
-HEARTBEAT_S = 0.1  # the emulated cells' default
-COUNTS_PER_UNIT = np.repeat(
-    (DEFAULT_FORCE_COUNTS_PER_N, 1 / ACCEL_G_PER_COUNT, 1 / TEMP_C_PER_COUNT), (3, 3, 2)
 )
 
 
@@ -51,11 +53,9 @@ def as_emulated(trial, rng, resample=True, quantise=True):
             )
             t, v = clock, v[np.maximum(0, np.searchsorted(t, clock, side="right") - 1)]
         if quantise:
-            counts = np.rint(v * COUNTS_PER_UNIT)
-            counts[:, :3] = np.clip(counts[:, :3], 0, 0xFFFF)
-            thresholds = thresholds_in_counts(Thresholds(), DEFAULT_FORCE_COUNTS_PER_N)
-            keep = SendOnDelta(thresholds, HEARTBEAT_S, HEARTBEAT_SLACK_S).indices(t, counts)
-            v = counts / COUNTS_PER_UNIT
+            counts = to_counts(v)
+            keep = cell_rule().indices(t, counts)
+            v = from_counts(counts)
         else:
             th = Thresholds()
             limits = np.repeat((th.force_n, th.accel_g, th.temp_c), (3, 3, 2))
