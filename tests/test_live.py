@@ -219,20 +219,28 @@ def test_a_lost_sensors_fallback_model_takes_over_from_the_trials_start():
     alone = LiveRunner(main_model, main, on_event=lambda kind, info: kind == "source-lost"
                        and at_loss.append(alone.live.probabilities()))  # fmt: skip
     _play_grasp(alone, skin=_LostAt(alone, 3.0))
-    events = []
-    runner = LiveRunner(main_model, main, fallbacks={"skin": fallback},
-                        on_event=lambda kind, info: events.append((kind, info)))  # fmt: skip
+    events, bins_at_loss = [], []
+
+    def on_event(kind, info):
+        events.append((kind, info))
+        if kind == "fallback":
+            bins_at_loss.append(runner.live.bins)
+
+    runner = LiveRunner(main_model, main, fallbacks={"skin": fallback}, on_event=on_event)
     _play_grasp(runner, skin=_LostAt(runner, 3.0))  # mid-grasp
     kinds = [k for k, _ in events]
     assert kinds.count("fallback") == 1 and kinds.index("start") < kinds.index("fallback")
     assert dict(events)["fallback"]["source"] == "skin"
     assert 3.0 <= dict(events)["fallback"]["t"] < 3.2 and dict(events)["fallback"]["in_progress"]
     # the trial in progress: the main model's opinion before the loss times the fallback's
-    # on the whole trial (re-fed from its start)
+    # on the whole trial (re-fed from its start) over the fallback's before the loss
     [trial], [expected] = runner.trials, reference.trials
-    [held] = at_loss
+    [held], [n] = at_loss, bins_at_loss
     assert held.max() > 0.5 + 1e-3  # the main model had an opinion: it counts
-    joint = held * reference.live.probabilities()
+    before = SubsetClassifier(LiveClassifier(*fallback), runner.live.channels)
+    before.feed(runner.trial_inputs[0][:, :n])
+    assert 0 < n < runner.trial_inputs[0].shape[1]
+    joint = held * reference.live.probabilities() / before.probabilities()
     joint /= joint.sum()
     assert trial["decision"] == ["mug", "can"][int(joint.argmax())]
     assert trial["decision"] != expected["decision"]  # here the main model's opinion turns it
@@ -275,17 +283,37 @@ class _Opinion:
         return self.classes[k], float(self.p[k]), 7
 
 
-def test_a_joint_decision_multiplies_the_two_opinions():
+def test_a_joint_decision_counts_the_evidence_before_the_loss_once():
     from neurohand.live.decision import JointDecision
 
-    fallback = _Opinion([0.5, 0.3, 0.2])
-    # the main model had no output spike before the loss: the fallback decides alone
-    assert JointDecision(_Opinion([1 / 3] * 3), fallback).decision() == ("mug", 0.5, 7)
+    fallback = _Opinion([1 / 3] * 3)  # the fallback before the loss: no output spike yet
+    # the main model had no output spike before the loss either: the fallback decides alone
+    joint = JointDecision(_Opinion([1 / 3] * 3), fallback)
+    fallback.p = np.array([0.5, 0.3, 0.2])
+    assert joint.decision() == ("mug", 0.5, 7)
     # it had most of the trial and another opinion: both weigh in
-    name, confidence, _ = JointDecision(_Opinion([0.1, 0.8, 0.1]), fallback).decision()
+    fallback.p = np.array([1 / 3] * 3)
+    joint = JointDecision(_Opinion([0.1, 0.8, 0.1]), fallback)
+    fallback.p = np.array([0.5, 0.3, 0.2])
+    name, confidence, _ = joint.decision()
     assert (name, confidence) == ("can", pytest.approx(0.24 / (0.05 + 0.24 + 0.02)))
-    # spike shares that exclude each other: the fallback's
-    assert JointDecision(_Opinion([0, 0, 1]), _Opinion([1, 0, 0])).decision()[:2] == ("mug", 1)
+    # what the fallback had seen before the loss the main model saw too: divided out, so a
+    # fallback that learnt nothing after the loss leaves the main model's opinion
+    fallback.p = np.array([0.6, 0.2, 0.2])
+    joint = JointDecision(_Opinion([0.2, 0.7, 0.1]), fallback)
+    assert joint.probabilities() == pytest.approx([0.2, 0.7, 0.1])
+    fallback.p = np.array([0.3, 0.4, 0.3])  # after the loss it turned to the can
+    expected = np.array([0.2 * 0.3 / 0.6, 0.7 * 0.4 / 0.2, 0.1 * 0.3 / 0.2])
+    assert joint.probabilities() == pytest.approx(expected / expected.sum())
+    # spike shares that exclude each other: the fallback's; a share of 0 before is not divided
+    fallback = _Opinion([0, 1, 0])
+    joint = JointDecision(_Opinion([0, 0, 1]), fallback)
+    fallback.p = np.array([1.0, 0, 0])
+    assert joint.decision()[:2] == ("mug", 1)
+    fallback.p = np.array([0.5, 0, 0.5])
+    joint = JointDecision(_Opinion([0.4, 0.4, 0.2]), fallback)
+    fallback.p = np.array([0.5, 0.5, 0])
+    assert joint.probabilities() == pytest.approx([2 / 3, 1 / 3, 0])  # 0.4, 0.4 x 0.5, 0
     with pytest.raises(RuntimeError, match="one trial"):
         JointDecision(_Opinion([1 / 3] * 3), fallback).reset()
     other = _Opinion([0.5, 0.5])

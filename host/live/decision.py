@@ -118,16 +118,25 @@ class SubsetClassifier:
 
 
 class JointDecision:
-    """The trial in progress when a source is lost: the main model's class probabilities on
-    the bins before the loss (held), times the fallback's on the trial without the source
-    (fed on), renormalised; its decision the product's argmax, its confidence the product's
-    probability there. Fed the main model's channels, like the fallback."""
+    """The trial in progress when a source is lost, judged on all it gave:
+
+        p(y) ~ p_main(y | before) p_fallback(y | whole trial) / p_fallback(y | before)
+
+    the main model's class probabilities on the bins before the loss (held), times the
+    fallback's on the trial without the source (fed on), divided by the fallback's on the bins
+    before the loss (what it holds when this is made: the runner re-feeds it the trial so far
+    first), so that the other sources' evidence before the loss, which both models saw, counts
+    once; renormalised. Exact where what the other sources show after the loss tells nothing
+    more about the class given what they and the lost source showed before. Its decision the
+    product's argmax, its confidence the product's probability there. Fed the main model's
+    channels, like the fallback."""
 
     def __init__(self, held, fallback):
         if list(held.classes) != list(fallback.classes):
             raise ValueError("the fallback model must have the main model's classes")
         self.held = np.asarray(held.probabilities(), dtype=np.float64)
         self.fallback = fallback
+        self.fallback_before = np.asarray(fallback.probabilities(), dtype=np.float64)
         self.channels, self.classes = fallback.channels, fallback.classes
         self.bin_ms = fallback.bin_ms
 
@@ -143,9 +152,12 @@ class JointDecision:
 
     def probabilities(self):
         fallback = self.fallback.probabilities()
-        joint = self.held * fallback
+        before = self.fallback_before
+        # spike shares (a model file without a temperature) can be 0: such a class's evidence
+        # before the loss is not divided out
+        joint = self.held * fallback / np.where(before > 0, before, 1.0)
         total = joint.sum()
-        # spike shares (a model file without a temperature) can disagree on every class
+        # ... and can disagree on every class
         return joint / total if total > 0 else fallback
 
     def decision(self):

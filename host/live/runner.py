@@ -27,7 +27,7 @@ on), "fallback" (a lost source's fallback model takes over; in_progress: a trial
 lost (the first source lost decides: no fallback is trained without two sources). The trial
 in progress at the loss is re-fed to it from its window's start and judged by both models
 (decision.JointDecision: the main model's opinion of the bins before the loss times the
-fallback's).
+fallback's of the whole trial, over the fallback's of the bins before the loss).
 """
 
 import collections

@@ -4,8 +4,10 @@ accuracy of (a) the fallback on the trial without the skin (what the live runner
 re-fed the trial in progress to the fallback before live.decision.JointDecision), (b) the
 main model on the partly silenced trial, (c) the more confident of the two (calibrated
 confidences), (d) the main model on the bins before the loss alone, (e) (d)'s probabilities
-times the fallback's, renormalised (JointDecision: what the runner does now). Trials are cut
-to the shortest folder's bins.
+times the fallback's, renormalised (JointDecision: what the runner does now), (f) (e) divided
+by the fallback's probabilities on the bins before the loss (so that the evidence without the
+skin before the loss, which both models saw, counts once). Trials are cut to the shortest
+folder's bins.
 
     python docs/evaluation/snn-recipe/loss_in_progress.py neurohand-demo/model.pt \\
         neurohand-demo/model-no-skin.pt TEST [TEST ...]
@@ -43,10 +45,13 @@ def main(main_path, fallback_path, folders):
         # before any bin the main model has no output spike: uniform, as live
         p_before = main_classifier.predict_proba(X[:, :, :cut]) if cut else np.ones_like(p_main)
         joint = p_before * p_fallback
+        fb_before = fallback.predict_proba(X[:, keep, :cut]) if cut else np.ones_like(p_main)
+        once = joint / np.maximum(fb_before, 1e-6)
         print("skin lost at %.2f of the trial: main %.3f, the more confident %.3f, main on the "
-              "bins before %.3f, the two multiplied %.3f"
+              "bins before %.3f, the two multiplied %.3f, divided by the fallback before %.3f"
               % (f, (p_main.argmax(1) == y).mean(), (either == y).mean(),
-                 (p_before.argmax(1) == y).mean(), (joint.argmax(1) == y).mean()))  # fmt: skip
+                 (p_before.argmax(1) == y).mean(), (joint.argmax(1) == y).mean(),
+                 (once.argmax(1) == y).mean()))  # fmt: skip
 
 
 if __name__ == "__main__":
