@@ -173,8 +173,21 @@ def test_early_stopping_keeps_the_best_epoch_and_checkpoints():
     clf.fit(X, y)
     val = [h["val_accuracy"] for h in clf.history_]
     assert len(val) < 40 or max(val) == val[-1]
-    assert saved[-1] == clf.best_epoch_ == 1 + int(np.argmax(val))
+    assert saved[-1] == clf.best_epoch_ == len(val) - int(np.argmax(val[::-1]))  # the last best
     assert len(val) - clf.best_epoch_ <= 2 or len(val) == 40
+
+
+def test_an_epoch_as_good_as_the_best_is_kept_and_training_goes_on():
+    X, y = _separable()
+    scripted = iter([0.5, 0.8, 0.7, 0.8, 0.8, 0.6, 0.6, 0.9, 0.9])
+
+    class Scripted(Classifier):
+        def _accuracy(self, X, y):
+            return next(scripted)
+
+    clf = Scripted("snn", epochs=9, patience=2, settings=TINY_SNN).fit(X, y)
+    # epochs 4 and 5 tie the best (0.8) and keep training going; 6 and 7 do not
+    assert (len(clf.history_), clf.best_epoch_) == (7, 5)
 
 
 def test_the_learning_rate_is_annealed_over_the_epoch_budget():

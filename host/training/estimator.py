@@ -5,7 +5,10 @@ annealed over the epoch budget (schedule "cosine": rate r0 (1 + cos(pi e / epoch
 epoch e = 0, 1, ...; "constant" keeps r0). A stratified part of the
 training samples (val_fraction) is held out for validation; after each epoch the validation
 accuracy decides: the best epoch's weights are kept (and written to `checkpoint`, if given),
-and training stops after `patience` epochs without improvement or at `epochs`. Then a
+and training stops after `patience` epochs without improvement or at `epochs`. An epoch as
+good as the best counts as an improvement: of equally good epochs the later, trained further
+down the annealed learning rate, is kept (a validation part of a hundred-odd samples ties
+often; counting a tie as no progress stopped runs at epoch 7 with the rate still high). Then a
 temperature for the confidences is fitted on the validation part (calibration.py). With
 val_fraction 0 every epoch counts as the best (no early stopping). The baselines'
 standardiser and the SNN's input gains are fitted on the training part only.
@@ -142,7 +145,7 @@ class Classifier:
             record = {"epoch": epoch, "train_loss": train_loss, "train_accuracy": train_acc,
                       "val_accuracy": val_acc, "seconds": time.perf_counter() - t0}  # fmt: skip
             self.history_.append(record)
-            improved = val_acc > best[0] or val_t is None
+            improved = val_acc >= best[0] or val_t is None
             if improved:
                 best, stale = (val_acc, copy.deepcopy(self.network_.state_dict())), 0
                 self.best_epoch_ = epoch

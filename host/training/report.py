@@ -107,8 +107,9 @@ def write_report(results, path, data_description=""):
         "Protocol: stratified %d/%d train/test split, %d repeats (seeds %d..%d), mean and "
         "standard deviation (population, as a fraction) of the test accuracy; every model of a "
         "repeat sees the same split. Training: up to %d epochs, early stopping on a stratified "
-        "15 %% validation part of the training split (patience %s), the best validation epoch's "
-        "weights tested."
+        "15 %% validation part of the training split (patience %s; an epoch as good as the best "
+        "counts as an improvement), the best validation epoch's weights tested (the later of "
+        "equally good ones)."
         % (round(100 * s["train_fraction"]), round(100 * (1 - s["train_fraction"])),
            s["repeats"], s["seed"], s["seed"] + s["repeats"] - 1, s["epochs"],
            s.get("patience")),
