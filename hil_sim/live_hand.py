@@ -86,7 +86,9 @@ class SimulatedHand:
         return np.reshape(row, (-1, 3))
 
     def skin_source(self, cell):
-        """source(t) -> (forces, accelerations, temperatures) of one cell (EmulatedSkin)."""
+        """source(t) -> (forces, accelerations, temperatures) of one cell at t: its last
+        packet's values, the hand's truth to compare what the host received with (the live
+        link replays the packets themselves: skin_replay)."""
 
         def source(t):
             k, tt = self._locate(t)
