@@ -52,7 +52,7 @@ LIVE_EARLY_WEIGHT = 4.0
 # main model's weights for these epochs (0.89 on fresh grasps after 4, against 0.92 for a
 # model trained 12 epochs without the skin and 0.88 for one trained with sensor dropout,
 # which costs the main model's accuracy: docs/evaluation/snn-recipe, twelfth round)
-FALLBACK_EPOCHS = 4
+FALLBACK_EPOCHS = 12
 
 
 def register(subparsers):

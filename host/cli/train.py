@@ -72,7 +72,7 @@ def add_training_arguments(p):
         "--patience",
         type=int,
         default=DEFAULT_PATIENCE,
-        help="stop after this many epochs without a better validation accuracy",
+        help="stop after this many epochs without a validation accuracy as good as the best",
     )
     p.add_argument(
         "--bin-ms",
