@@ -146,11 +146,7 @@ class _Cell:
 
     def counts(self, t):
         """The source at t as the packet's counts: forces, accelerations, temperatures."""
-        forces, accel, temps = self.source(t)
-        return self.quantise(forces, accel, temps)
-
-    def quantise(self, forces, accel, temps):
-        return to_counts(np.concatenate([forces, accel, temps]), self.counts_per_n)
+        return to_counts(np.concatenate(self.source(t)), self.counts_per_n)
 
 
 class EmulatedSkin(Emulator):
@@ -224,9 +220,9 @@ class EmulatedSkin(Emulator):
             if cell.replay is not None:
                 while cell.next_replay_s() <= t:
                     at = cell.next_replay_s()
-                    v = cell.replay.values[cell.replayed]
+                    counts = to_counts(cell.replay.values[cell.replayed], cell.counts_per_n)
                     cell.replayed += 1
-                    out.append(self._packet(cell, at, cell.quantise(v[0:3], v[3:6], v[6:8])))
+                    out.append(self._packet(cell, at, counts))
                 continue
             if not sample:
                 continue
