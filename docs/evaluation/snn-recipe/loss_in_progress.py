@@ -46,7 +46,7 @@ def main(main_path, fallback_path, folders):
         p_before = main_classifier.predict_proba(X[:, :, :cut]) if cut else np.ones_like(p_main)
         joint = p_before * p_fallback
         fb_before = fallback.predict_proba(X[:, keep, :cut]) if cut else np.ones_like(p_main)
-        once = joint / np.maximum(fb_before, 1e-6)
+        once = joint / np.where(fb_before > 0, fb_before, 1.0)  # as JointDecision
         print("skin lost at %.2f of the trial: main %.3f, the more confident %.3f, main on the "
               "bins before %.3f, the two multiplied %.3f, divided by the fallback before %.3f"
               % (f, (p_main.argmax(1) == y).mean(), (either == y).mean(),
