@@ -17,7 +17,7 @@ from neurohand.training import engines
 from neurohand.training.data import Inputs
 from neurohand.training.estimator import Classifier
 from neurohand.training.runs import Job, comparable
-from neurohand.training.runstore import RunStore, StoreError
+from neurohand.training.runstore import RunStore, StoreError, code_hash
 
 # A small evaluation: 3 models x 2 tasks x 2 repeats, a few seconds a run.
 SMOKE = ["--models", "snn,lstm,transformer", "--tasks", "object,object-pose", "--repeats", "2",
@@ -166,6 +166,42 @@ def test_a_changed_configuration_is_refused_not_mixed_in(tmp_path):
     (tmp_path / "evaluation.json").write_text("[")
     with pytest.raises(StoreError, match="not an evaluation's header"):
         store.open()
+
+
+def test_the_code_hash_follows_the_source_and_nothing_else(tmp_path):
+    (tmp_path / "pkg" / "snn").mkdir(parents=True)
+    (tmp_path / "fw").mkdir()
+    (tmp_path / "pkg" / "snn" / "cuba.py").write_text("THRESHOLD = 1.25\n")
+    (tmp_path / "pkg" / "kernel.c").write_text("int x;\n")
+    (tmp_path / "fw" / "config.py").write_text("SPINDLE = {}\n")
+    roots = {"neurohand": tmp_path / "pkg", "firmware": tmp_path / "fw"}
+    first = code_hash(roots)
+    (tmp_path / "pkg" / "README.md").write_text("notes")
+    (tmp_path / "pkg" / "snn" / "__pycache__").mkdir()
+    (tmp_path / "pkg" / "snn" / "__pycache__" / "cuba.py").write_text("stale copy")
+    assert code_hash(roots) == first  # documentation and caches are not code
+    (tmp_path / "fw" / "config.py").write_text("SPINDLE = {'ia_base_hz': 0}\n")
+    second = code_hash(roots)
+    assert second != first
+    (tmp_path / "pkg" / "kernel.c").write_text("int y;\n")
+    assert code_hash(roots) not in (first, second)
+    assert len(code_hash()) == 64  # the installed package's
+
+
+@pytest.mark.slow  # trains a run on the command line
+def test_runs_of_other_code_are_refused_on_the_command_line(grasps, tmp_path, capsys,
+                                                            monkeypatch):  # fmt: skip
+    """A checkout changed between two evaluations into one folder (same version number):
+    the stored runs are not reused as if the new code had trained them."""
+    argv = ["evaluate", "--data", str(grasps), "--out", str(tmp_path / "eval"), "--models",
+            "snn", "--tasks", "object", "--repeats", "1", "--epochs", "1",
+            "--no-progress"]  # fmt: skip
+    assert main(argv) == 0
+    monkeypatch.setattr("neurohand.cli.evaluate.code_hash", lambda: "0" * 64)
+    capsys.readouterr()
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "another configuration (code_sha256:" in err and "Traceback" not in err
 
 
 @pytest.mark.slow  # trains runs on the command line

@@ -20,7 +20,7 @@ from ..training.data import DEFAULT_BIN_MS, TASKS
 from ..training.evaluate import evaluate
 from ..training.networks import MODEL_KINDS
 from ..training.report import write_report
-from ..training.runstore import RunStore, StoreError, data_hash
+from ..training.runstore import RunStore, StoreError, code_hash, data_hash
 from . import summary
 from .common import CliError, LazyBar, cannot_write, output_path
 from .train import (
@@ -110,7 +110,7 @@ def _store(args, options):
         raise CliError("cannot read %s: %s" % (args.data, error)) from None
     configuration = {k: v for k, v in options.items() if k != "device"}
     configuration.update(data_sha256=digest, train_fraction=args.split, seed=args.seed,
-                         neurohand=__version__)  # fmt: skip
+                         neurohand=__version__, code_sha256=code_hash())  # fmt: skip
     try:
         return RunStore(args.out, configuration).open()
     except StoreError as error:

@@ -3,7 +3,8 @@ only the runs that were still training:
 
     OUT/evaluation.json        what every run's result depends on: the dataset's content hash,
                                the training options, the split fraction and base seed, the
-                               neurohand version. A second evaluation into OUT must match it
+                               neurohand version and its code's hash (code_hash). A second
+                               evaluation into OUT must match it
     OUT/runs/MODEL_TASK_SENSORS_rREPEAT.json
                                one finished run (runs.run_job's result), written
                                atomically (a temporary file, fsync, rename) as the run ends
@@ -43,6 +44,30 @@ def data_hash(path):
         with open(name, "rb") as f:
             for block in iter(lambda: f.read(1 << 20), b""):
                 digest.update(block)
+    return digest.hexdigest()
+
+
+SOURCE_SUFFIXES = (".py", ".c", ".h")
+
+
+def code_hash(roots=None):
+    """SHA-256 of the code a run's result depends on: every .py, .c and .h file of the
+    installed neurohand package and of its firmware (whose spindle model the host's encoder
+    runs), by path within each folder. A version number alone does not change when a
+    checkout's code does, and a run trained by other code is not comparable. roots: {label:
+    folder} to hash instead (tests)."""
+    if roots is None:
+        from ..board.firmware_bundle import FIRMWARE
+
+        roots = {"neurohand": Path(__file__).resolve().parents[1], "firmware": Path(FIRMWARE)}
+    files = {}
+    for label, root in roots.items():
+        for path in Path(root).rglob("*"):
+            if path.suffix in SOURCE_SUFFIXES and "__pycache__" not in path.parts:
+                files.setdefault(path.resolve(), label + "/" + path.relative_to(root).as_posix())
+    digest = hashlib.sha256()
+    for path, name in sorted(files.items(), key=lambda item: item[1]):
+        digest.update(name.encode() + b"\0" + path.read_bytes() + b"\0")
     return digest.hexdigest()
 
 
