@@ -267,7 +267,7 @@ def test_fine_tuning_starts_from_the_init_model_s_weights_of_the_kept_inputs(mon
     monkeypatch.undo()
     before = full.network_.state_dict()
     for key, value in started[0].items():
-        if key.endswith("input_gain"):
+        if key.endswith(("input_gain", "input_centre")):  # fitted on the tuned model's data
             continue
         expected = before[key][:, keep] if key == "blocks.0.synapse.linear.weight" else before[key]
         assert torch.equal(value, expected), key
@@ -476,6 +476,32 @@ def test_input_gain_is_folded_into_the_first_weights_and_streams():
         plain.set_input_gain(gain)
 
 
+def test_input_centre_subtracts_each_input_s_mean_before_the_weights_and_streams():
+    """z = W diag(g) (x - m): a bias -W diag(g) m per first-layer neuron (what NIR export
+    writes), the same as feeding the centred counts, in the batch and the streaming forward."""
+    torch.manual_seed(2)
+    net = SpikingClassifier(6, 3, hidden=(16,), input_gain=True, input_centre=True)
+    plain = SpikingClassifier(6, 3, hidden=(16,), input_gain=True)
+    plain.load_state_dict(net.state_dict(), strict=False)
+    gain = torch.tensor([0.5, 1.0, 2.0, 4.0, 8.0, 16.0])
+    mean = torch.tensor([0.1, 0.0, 3.0, 0.25, 1.5, 0.05])
+    for n in (net, plain):
+        n.set_input_gain(gain)
+    net.set_input_centre(mean)
+    synapse = net.blocks[0].synapse
+    torch.testing.assert_close(synapse.bias, -(synapse.weight @ mean))
+    assert net.blocks[1].synapse.input_centre is None and net.blocks[1].synapse.bias is None
+    x = (torch.rand(2, 6, 40) < 0.3).float() * 4
+    with torch.no_grad():
+        torch.testing.assert_close(net(x), plain(x - mean[:, None]), rtol=0, atol=1e-6)
+        assert net(x).sum() != plain(x).sum()  # the centring changes what the network does
+        stepper = Stepper(net)
+        chunks = [stepper.run(x[..., k : k + 7]) for k in range(0, 40, 7)]
+    torch.testing.assert_close(torch.cat(chunks, dim=-1), net(x), rtol=0, atol=0)
+    with pytest.raises(ValueError, match="without input_centre"):
+        plain.set_input_centre(mean)
+
+
 def test_fit_sets_the_input_gains_from_the_training_part_and_files_keep_them(tmp_path):
     X, y = _separable()
     X[:, 5] += 3.0  # a channel that always fires
@@ -496,14 +522,21 @@ def test_fit_sets_the_input_gains_from_the_training_part_and_files_keep_them(tmp
     torch.testing.assert_close(back.network_.blocks[0].synapse.input_gain, gain)
     np.testing.assert_array_equal(back.predict(X), clf.predict(X))
     assert back.settings_["early_weight"] == 2.0  # the loss it was trained with
-    # a file written before input gains and the early weight existed loads as what it was
+    # the mean counts the first block subtracts: the training part's, kept by the file
+    assert clf.settings_["input_centre"] is True
+    centre = clf.network_.blocks[0].synapse.input_centre
+    torch.testing.assert_close(centre, torch.from_numpy(X_train.mean(axis=(0, 2))))
+    torch.testing.assert_close(back.network_.blocks[0].synapse.input_centre, centre)
+    # a file written before input gains, centring and the early weight loads as what it was
     d["settings"] = {k: v for k, v in d["settings"].items()
-                     if k not in ("input_gain", "early_weight")}  # fmt: skip
-    d["state_dict"] = {k: v for k, v in d["state_dict"].items() if "input_gain" not in k}
+                     if k not in ("input_gain", "early_weight", "input_centre")}  # fmt: skip
+    d["state_dict"] = {k: v for k, v in d["state_dict"].items()
+                       if "input_gain" not in k and "input_centre" not in k}  # fmt: skip
     modelfile.save(path, d)
     _, old = modelfile.load(path)
     assert old.network_.blocks[0].synapse.input_gain is None
-    assert old.settings_["early_weight"] == 0.0
+    assert old.network_.blocks[0].synapse.input_centre is None
+    assert old.settings_["early_weight"] == 0.0 and old.settings_["input_centre"] is False
 
 
 def test_plan_covers_table_one_and_the_ablation():
@@ -552,12 +585,19 @@ def test_nir_export_gives_snntorch_the_same_spikes():
         block.synapse.linear.weight.data *= 3  # enough activity to compare
     net.set_input_gain(torch.rand(20) * 2)  # the graph's first weights carry the gains
     x = (torch.rand(3, 20, 80) < 0.4).float()
+    centred = SpikingClassifier(20, 5, hidden=(32, 24), input_gain=True, input_centre=True)
+    centred.load_state_dict(net.state_dict(), strict=False)
+    centred.set_input_centre(x.mean(dim=(0, 2)))  # the first block an Affine with its bias
+    with torch.no_grad():
+        ours_centred = centred(x)
+    theirs_centred = _run_snntorch(to_nir(centred), x)
     with torch.no_grad():
         ours = net(x)
     theirs = _run_snntorch(to_nir(net), x)
     n = len(net.blocks)  # the graph has no inter-layer delays: snnTorch runs n steps ahead
-    assert ours.sum() > 20
+    assert ours.sum() > 20 and ours_centred.sum() > 20
     torch.testing.assert_close(ours[..., n:], theirs[..., :-n], rtol=0, atol=0)
+    torch.testing.assert_close(ours_centred[..., n:], theirs_centred[..., :-n], rtol=0, atol=0)
 
 
 def test_nir_export_with_delays_and_file(tmp_path):
@@ -615,6 +655,8 @@ def test_train_in_lava_dl_arithmetic(grasps, tmp_path, capsys):
     capsys.readouterr()
     d, clf = modelfile.load(model)
     assert d["settings"]["fixed_point"] and d["settings"]["quantize_weights"]
+    assert d["settings"]["input_centre"] is False  # lava-dl's Dense block has no bias
+    assert clf.network_.blocks[0].synapse.bias is None
     block = clf.network_.blocks[1]
     assert block.neuron.fixed_point and block.synapse.quantize
     torch.manual_seed(d["training"]["seed"])  # the initial weights of that seed

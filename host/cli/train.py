@@ -51,7 +51,8 @@ def add_training_arguments(p):
     p.add_argument(
         "--lava-dl",
         action="store_true",
-        help="train the SNN in lava-dl's arithmetic: integer neurons and 8-bit weights, "
+        help="train the SNN in lava-dl's arithmetic: integer neurons and 8-bit weights (and no "
+        "input centring: lava-dl's Dense block has no bias), "
         "bit for bit in the forward, with its surrogate gradient",
     )
     p.add_argument(

@@ -68,9 +68,11 @@ def input_gains(counts, rule="std"):
 
 class DenseBlock(torch.nn.Module):
     def __init__(self, n_in, n_out, params=PAPER, quantize_weights=False, learn_decays=False,
-                 delay=True, backend="auto", fixed_point=False, input_gain=False):  # fmt: skip
+                 delay=True, backend="auto", fixed_point=False, input_gain=False,
+                 input_centre=False):  # fmt: skip
         super().__init__()
-        self.synapse = Dense(n_in, n_out, quantize=quantize_weights, input_gain=input_gain)
+        self.synapse = Dense(n_in, n_out, quantize=quantize_weights, input_gain=input_gain,
+                             input_centre=input_centre)  # fmt: skip
         self.neuron = CubaNeuron(params, learn_decays, backend, fixed_point)
         self.delay = delay
 
@@ -94,16 +96,17 @@ class SpikingClassifier(torch.nn.Module):
     integer neurons (fixed.py: lava-dl's forward bit for bit, trained with its surrogate
     backward; not with learn_decays; with quantize_weights the synapse sums are exact in its
     1/4096 units, as lava-dl pairs them: lava-dl's Dense block); input_gain: per-input gains of the
-    first block (all 1 until set_input_gain)."""
+    first block (all 1 until set_input_gain); input_centre: the first block reads each input
+    minus its mean count (all 0 until set_input_centre; synapse.py)."""
 
     def __init__(self, n_inputs, n_classes, hidden=PAPER_HIDDEN, params=PAPER,
                  quantize_weights=False, learn_decays=False, backend="auto",
-                 fixed_point=False, input_gain=False):  # fmt: skip
+                 fixed_point=False, input_gain=False, input_centre=False):  # fmt: skip
         super().__init__()
         sizes = [n_inputs, *hidden, n_classes]
         self.blocks = torch.nn.ModuleList(
             DenseBlock(a, b, params, quantize_weights, learn_decays, True, backend, fixed_point,
-                       input_gain=input_gain and k == 0)
+                       input_gain=input_gain and k == 0, input_centre=input_centre and k == 0)
             for k, (a, b) in enumerate(zip(sizes[:-1], sizes[1:]))
         )  # fmt: skip
 
@@ -113,6 +116,13 @@ class SpikingClassifier(torch.nn.Module):
         if buffer is None:
             raise ValueError("this network was built without input_gain")
         buffer.copy_(torch.as_tensor(gain, dtype=buffer.dtype))
+
+    def set_input_centre(self, mean):
+        """Set the first block's per-input mean counts (the network must have input_centre)."""
+        buffer = self.blocks[0].synapse.input_centre
+        if buffer is None:
+            raise ValueError("this network was built without input_centre")
+        buffer.copy_(torch.as_tensor(mean, dtype=buffer.dtype))
 
     def forward(self, x):
         """Input spikes (batch, n_inputs, time) -> output spikes (batch, n_classes, time)."""

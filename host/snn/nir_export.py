@@ -2,7 +2,8 @@
 `nir`), for other simulators and neuromorphic hardware.
 
 Each block becomes a nir.Linear (its synapse's weights as the forward uses them, quantised
-when 8-bit weights are on) followed by a nir.CubaLIF. NIR is continuous in time:
+when 8-bit weights are on; a nir.Affine, with the bias -W m, for a first block that centres
+its inputs) followed by a nir.CubaLIF. NIR is continuous in time:
 
     tau_syn dI/dt = -I + w_in x            tau_mem dv/dt = (v_leak - v) + r I
 
@@ -59,7 +60,12 @@ def to_nir(network, dt=SNNTORCH_DT, delays=False):
         n = weight.shape[0]
         alpha_u = float(block.neuron.alpha_u.detach().reshape(-1)[0])
         alpha_v = float(block.neuron.alpha_v.detach().reshape(-1)[0])
-        nodes["fc%d" % k] = nir.Linear(weight=weight)
+        bias = block.synapse.bias
+        if bias is None:
+            nodes["fc%d" % k] = nir.Linear(weight=weight)
+        else:  # the first block of a network that centres its inputs (synapse.py)
+            bias = bias.detach().cpu().numpy().astype(np.float32)
+            nodes["fc%d" % k] = nir.Affine(weight=weight, bias=bias)
         nodes["lif%d" % k] = nir.CubaLIF(
             tau_syn=_vector(dt / alpha_u, n), tau_mem=_vector(dt / alpha_v, n),
             r=_vector(1.0 / alpha_v, n), v_leak=_vector(0.0, n),

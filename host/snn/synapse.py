@@ -23,6 +23,17 @@ so the block still takes the raw spike counts, and what a neuromorphic target re
 one ordinary weight matrix (nir_export reads `weight`). It preconditions the first layer:
 inputs that fire 50 times more often than others no longer dominate its drive at the start
 of training, nor the size of its weight updates.
+
+input_centre=True gives it a fixed mean count m_i per input (a buffer, set by the trainer
+from the training data: each channel's mean count per bin), subtracted before the weights:
+
+    z[b, j, t] = sum_i W_eff[j, i] (x[b, i, t] - m_i) = (W_eff x)[j] + b_j,
+    b_j = -sum_i W_eff[j, i] m_i
+
+so each first-layer neuron reads how far each input is from its usual count: a constant
+bias current per neuron, tied to its weights (nir_export writes it as an Affine's bias). A
+tonic input (a spindle afferent firing through the whole grasp) then drives the layer by its
+changes, not by its level (docs/evaluation/snn-recipe, sixteenth round).
 """
 
 import torch
@@ -48,7 +59,7 @@ def quantize_8bit(weight):
 
 
 class Dense(torch.nn.Module):
-    def __init__(self, n_in, n_out, quantize=False, input_gain=False):
+    def __init__(self, n_in, n_out, quantize=False, input_gain=False, input_centre=False):
         super().__init__()
         self.linear = torch.nn.Linear(n_in, n_out, bias=False)
         self.quantize = quantize
@@ -56,6 +67,10 @@ class Dense(torch.nn.Module):
             self.register_buffer("input_gain", torch.ones(n_in))
         else:
             self.input_gain = None
+        if input_centre:
+            self.register_buffer("input_centre", torch.zeros(n_in))
+        else:
+            self.input_centre = None
 
     @property
     def weight(self):
@@ -65,6 +80,13 @@ class Dense(torch.nn.Module):
             w = w * self.input_gain
         return quantize_8bit(w) if self.quantize else w
 
+    @property
+    def bias(self):
+        """b = -W_eff m (n_out,) with input_centre, else None."""
+        if self.input_centre is None:
+            return None
+        return -(self.weight @ self.input_centre)
+
     def forward(self, x):
         """x (batch, n_in, time) -> z (batch, n_out, time)."""
-        return F.linear(x.transpose(1, 2), self.weight).transpose(1, 2)
+        return F.linear(x.transpose(1, 2), self.weight, self.bias).transpose(1, 2)

@@ -11,7 +11,8 @@ down the annealed learning rate, is kept (a validation part of a hundred-odd sam
 often; counting a tie as no progress stopped runs at epoch 7 with the rate still high). Then a
 temperature for the confidences is fitted on the validation part (calibration.py). With
 val_fraction 0 every epoch counts as the best (no early stopping). The baselines'
-standardiser and the SNN's input gains are fitted on the training part only.
+standardiser and the SNN's input gains and mean counts (input_centre) are fitted on the
+training part only.
 
 Inputs X are numpy float32: (samples, channels, bins) spike counts for the SNN, (samples,
 time, channels) raw values for the baselines (data.py prepares both). Everything is seeded:
@@ -129,6 +130,8 @@ class Classifier:
             self._start_from_init()
         if rule:
             self.network_.set_input_gain(input_gains(X_train, rule))
+        if self.model == "snn" and self.settings_["input_centre"]:
+            self.network_.set_input_centre(X_train.mean(axis=(0, 2)))
         self.device_ = str(self._torch_device())
         self.network_.to(self.device_)
         optimizer = torch.optim.Adam(self.network_.parameters(), lr=rate)
@@ -187,7 +190,7 @@ class Classifier:
         first = self._first_weight_key(state)
         state[first] = state[first][:, columns.to(state[first].device)]
         for key, value in self.network_.state_dict().items():
-            if key.endswith("input_gain"):
+            if key.endswith(("input_gain", "input_centre")):
                 state[key] = value  # fitted on this training part below
         self.network_.load_state_dict(state)
 

@@ -41,10 +41,17 @@ from .names import MODEL_KINDS  # noqa: F401 - re-exported
 # decisions from the spike counts so far were right and stable 0.4 s sooner after contact on
 # grasps of fresh placements, at no cost there, but Table I's random splits lost 0.3-3.4
 # points (docs/evaluation/snn-recipe, tenth round), so only the live demo trains with it.
+#
+# The SNN's input_centre (snn/synapse.py: the first block reads each input minus its mean
+# count per bin on the training part, a bias current per first-layer neuron tied to its
+# weights): the spindle afferents fire through every grasp and their level swamped their
+# changes. Proprioception alone went from 0.48 to 0.55 on objects, Table I's validation from
+# 0.967 to 0.979 (object-pose; objects 0.970 to 0.980) and from 0.89 to 0.94 at epoch 5, and
+# the iCub spikes from 0.956 to 0.985 (docs/evaluation/snn-recipe, sixteenth round).
 DEFAULT_SETTINGS = {
     "snn": {"hidden": [128, 256, 512, 64], "neuron": dataclasses.asdict(CubaParams()),
             "quantize_weights": False, "fixed_point": False, "input_gain": "std",
-            "early_weight": 0.0},
+            "input_centre": True, "early_weight": 0.0},
     "lstm": {"hidden": 128, "layers": 2, "downsample": 16},
     "transformer": {"d_model": 64, "heads": 4, "layers": 4, "feedforward": 256,
                     "dropout": 0.0, "downsample": 16},
@@ -58,11 +65,13 @@ def check_kind(kind):
 
 
 # What a setting meant before it existed: a model file written without it is rebuilt so.
-LEGACY_SETTINGS = {"snn": {"input_gain": False, "fixed_point": False, "early_weight": 0.0},
+LEGACY_SETTINGS = {"snn": {"input_gain": False, "fixed_point": False, "early_weight": 0.0,
+                           "input_centre": False},
                    "lstm": {},
                    "transformer": {}}  # fmt: skip
-# lava-dl's Dense block bit for bit: its integer neurons and its 8-bit weights (snn/fixed.py)
-LAVA_DL_SETTINGS = {"quantize_weights": True, "fixed_point": True}
+# lava-dl's Dense block bit for bit: its integer neurons and its 8-bit weights (snn/fixed.py),
+# and no centring of the inputs (lava-dl's Dense block has no bias)
+LAVA_DL_SETTINGS = {"quantize_weights": True, "fixed_point": True, "input_centre": False}
 
 
 def settings_for(kind, overrides=None):
@@ -96,7 +105,7 @@ def build(kind, n_inputs, n_classes, settings):
         return SpikingClassifier(
             n_inputs, n_classes, hidden=tuple(s["hidden"]), params=CubaParams(**s["neuron"]),
             quantize_weights=s["quantize_weights"], fixed_point=s["fixed_point"],
-            input_gain=input_gain_rule(s) is not None,
+            input_gain=input_gain_rule(s) is not None, input_centre=bool(s["input_centre"]),
         )  # fmt: skip
     if kind == "lstm":
         return LSTMClassifier(n_inputs, n_classes, hidden=s["hidden"], layers=s["layers"],

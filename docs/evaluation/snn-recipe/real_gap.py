@@ -4,8 +4,14 @@ and not on the simulated hand's.
     python real_gap.py variant '{"name": "ws", "data": "icub-spikes.npz", "repeat": 0,
                                  "weight_scale": 0.5}'
         one explore.py run (its keys, and these):
-        input "onoff"      each channel's counts standardised on the training part and split
-                           into relu(z), relu(-z) (give "input_gain": false with it)
+        input "onoff"      each channel's counts standardised on the training part, z, and
+                           split into relu(z), relu(-z) (give "input_gain": false with these
+                           four); "on": relu(z) alone; "off": relu(-z) alone; "centred": z
+        input "relay"      ON / OFF relay neurons: CUBA neurons (the paper's parameters)
+                           driven by +relay_k z and -relay_k z, their spikes the inputs
+        input "centre"     the counts of the channels "rows" (all if absent) minus their
+                           training mean, the other channels as they are
+        input "bias"       the counts and one more input of 1 in every bin
         input "smooth"     counts averaged over 16 bins and held: the Transformer's view
         rate_over "trial"  SpikeRate's rate over each trial's own length (its last active
                            input bin + 1 + "extra" bins), not over the padded window
@@ -35,15 +41,40 @@ sys.path.insert(0, str(Path(__file__).parent))
 import explore  # noqa: E402
 
 from neurohand.snn import PAPER, input_gains  # noqa: E402
+from neurohand.snn.cuba import CubaNeuron  # noqa: E402
 from neurohand.training import estimator, networks  # noqa: E402
 from neurohand.training.data import Source  # noqa: E402
 from neurohand.training.evaluate import split  # noqa: E402
 
 
-def onoff(X, train):
+def standardised(X, train):
     mean = train.mean(axis=(0, 2), keepdims=True)
-    z = (X - mean) / np.maximum(train.std(axis=(0, 2), keepdims=True), 1e-3)
-    return np.concatenate([np.maximum(z, 0), np.maximum(-z, 0)], axis=1).astype(np.float32)
+    return ((X - mean) / np.maximum(train.std(axis=(0, 2), keepdims=True), 1e-3)).astype(np.float32)
+
+
+def onoff(X, train):
+    z = standardised(X, train)
+    return np.concatenate([np.maximum(z, 0), np.maximum(-z, 0)], axis=1)
+
+
+def relays(X, train, k):
+    z = torch.from_numpy(standardised(X, train))
+    neuron = CubaNeuron(PAPER)
+    with torch.no_grad():
+        on, off = (torch.cat([neuron(sign * k * z[i : i + 64])[0] for i in range(0, len(z), 64)])
+                   for sign in (1, -1))  # fmt: skip
+    return np.concatenate([on.numpy(), off.numpy()], axis=1).astype(np.float32)
+
+
+def centred_rows(X, train, rows):
+    rows = list(range(X.shape[1])) if rows is None else rows
+    X = X.copy()
+    X[:, rows] -= train[:, rows].mean(axis=(0, 2), keepdims=True)
+    return X
+
+
+def with_bias(X, train):
+    return np.concatenate([X, np.ones(X.shape[:1] + (1,) + X.shape[2:], np.float32)], axis=1)
 
 
 def smooth(X, train, k=16):
@@ -67,7 +98,14 @@ def free_voltage(z, params=PAPER):
 
 def variant(cfg):
     xi, rate_over, extra = cfg.pop("xi", None), cfg.pop("rate_over", "window"), cfg.pop("extra", 0)
-    explore.INPUT_TRANSFORMS.update(onoff=onoff, smooth=smooth)
+    relay_k, rows = cfg.pop("relay_k", 0.3), cfg.pop("rows", None)
+    explore.INPUT_TRANSFORMS.update(
+        onoff=onoff, smooth=smooth, centred=standardised, bias=with_bias,
+        on=lambda X, train: np.ascontiguousarray(onoff(X, train)[:, : X.shape[1]]),
+        off=lambda X, train: np.ascontiguousarray(onoff(X, train)[:, X.shape[1] :]),
+        relay=lambda X, train: relays(X, train, relay_k),
+        centre=lambda X, train: centred_rows(X, train, rows),
+    )  # fmt: skip
     build, state = explore.BUILD, {}
     if xi is not None:
         inputs = Source(cfg["data"]).spikes(cfg.get("task", "object"), "all", cfg.get("bin_ms"))
