@@ -83,10 +83,12 @@ class Dense(torch.nn.Module):
     @property
     def bias(self):
         """b = -W_eff m (n_out,) with input_centre, else None."""
-        if self.input_centre is None:
-            return None
-        return -(self.weight @ self.input_centre)
+        return self._bias(self.weight)
+
+    def _bias(self, weight):
+        return None if self.input_centre is None else -(weight @ self.input_centre)
 
     def forward(self, x):
         """x (batch, n_in, time) -> z (batch, n_out, time)."""
-        return F.linear(x.transpose(1, 2), self.weight, self.bias).transpose(1, 2)
+        weight = self.weight  # W diag(g), quantised: built once per forward
+        return F.linear(x.transpose(1, 2), weight, self._bias(weight)).transpose(1, 2)
