@@ -2,14 +2,18 @@
 paper's network (inputs -> 128 -> 256 -> 512 -> 64 -> 14 CUBA-LIF blocks) on random input
 spikes, in sample-steps per second (batch x time steps / seconds), for
 
-    fused      this package's network with the C neuron kernel (csrc/cuba.c)
+    fused      this package's network with the C neuron kernel (csrc/cuba.c), its first
+               block as the recipe trains it (input gains, the inputs centred: a bias per
+               neuron, synapse.py)
     lava-dl    the same in lava-dl's arithmetic (--lava-dl: integer neurons in C, 8-bit
                weights)
     torch      the same float network with the neuron recurrence as a plain torch loop
     snntorch   snnTorch: nn.Linear + snn.Synaptic per layer, stepped in Python, the usual way
-               to write it; Synaptic with alpha = 1 - current decay, beta = 1 - voltage
-               decay, the threshold, reset to zero without delay matches the CUBA-LIF neuron
-               (its graph has no inter-layer delay, which costs nothing)
+               to write it (the first Linear with a bias, as the NIR export's Affine gives
+               the centred first block to snnTorch's importer); Synaptic with alpha =
+               1 - current decay, beta = 1 - voltage decay, the threshold, reset to zero
+               without delay matches the CUBA-LIF neuron (its graph has no inter-layer
+               delay, which costs nothing)
 
 measured side by side in one run: the four alternate, each repeat of each timed once, and
 the medians are compared. The figure is what training costs: the dense synapses' matrix
@@ -46,7 +50,7 @@ def _snntorch_network(n_inputs, n_classes):
         return None
     sizes = [n_inputs, *HIDDEN, n_classes]
     linears = torch.nn.ModuleList(
-        torch.nn.Linear(a, b, bias=False) for a, b in zip(sizes[:-1], sizes[1:])
+        torch.nn.Linear(a, b, bias=k == 0) for k, (a, b) in enumerate(zip(sizes[:-1], sizes[1:]))
     )
     neurons = torch.nn.ModuleList(
         snntorch.Synaptic(
@@ -97,7 +101,10 @@ def run(args):
     loss = SpikeRate()
     candidates = {}
     for backend in ("c", "torch"):
-        net = SpikingClassifier(args.inputs, args.classes, HIDDEN, backend=backend)
+        net = SpikingClassifier(args.inputs, args.classes, HIDDEN, backend=backend,
+                                input_gain=True, input_centre=True)  # fmt: skip
+        net.set_input_gain(torch.ones(args.inputs))
+        net.set_input_centre(x.mean(dim=(0, 2)))
         candidates["fused" if backend == "c" else "torch"] = (net, net.parameters)
     lava = SpikingClassifier(args.inputs, args.classes, HIDDEN, quantize_weights=True,
                              fixed_point=True, backend="c")  # fmt: skip
