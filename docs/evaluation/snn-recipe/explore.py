@@ -11,7 +11,8 @@ schedule); the keys below change one thing each, on top of whatever the defaults
 commit that runs it:
 
     task, sensors, bin_ms, epochs, learning_rate, batch_size     as the estimator's
-    input           "mean" | "clip1" | "log" | "std": a transform of the inputs before fit
+    input           "mean" | "clip1" | "log" | "std" | "adapt": a transform of the inputs
+                    before fit ("adapt": minus a running mean, adapted() below)
                     ("mean": each channel divided by its mean count; the package's input
                     gains do this inside the network now)
     input_gain      the first block's input gain rule (snn.input_gains): "std" (the
@@ -67,7 +68,20 @@ INPUT_TRANSFORMS = {
     "clip1": lambda X, train: np.minimum(X, 1),
     "log": lambda X, train: np.log1p(X),
     "std": lambda X, train: X / np.maximum(train.std(axis=(0, 2), keepdims=True), 1e-3),
+    "adapt": lambda X, train: adapted(X),
 }
+
+
+def adapted(X, tau_bins=25.0):
+    """Each count minus its channel's causal exponential moving average (time constant
+    tau_bins, 1 s at 40 ms bins, starting from 0): a centre that follows the grasp, as an
+    adapting synapse would, in place of one mean over whole trials."""
+    a = 1.0 / tau_bins
+    out, level = np.empty_like(X), np.zeros(X.shape[:2], X.dtype)
+    for t in range(X.shape[2]):
+        out[:, :, t] = X[:, :, t] - level
+        level += a * (X[:, :, t] - level)
+    return out
 
 
 def shifted(x, most):
