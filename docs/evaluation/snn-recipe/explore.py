@@ -24,6 +24,8 @@ commit that runs it:
     reg_low, r_min  + reg_low B mean_i relu(r_min - r_i): a floor on each hidden neuron's rate
     dropout         on the hidden blocks' spikes;  aug_drop: each input spike deleted with
                     this probability;  aug_shift: each sample shifted by up to this many bins
+    learn_bias      a learnable bias current per neuron in every block, from 0 (what
+                    snnTorch's nn.Linear has by default; lava-dl's Dense has none)
     learn_decays    learnable decays per block;  weight_decay: AdamW's;  lava: lava-dl's
                     integer neurons and 8-bit weights (training.networks.LAVA_DL_SETTINGS)
     delays          learnable axonal delays of the hidden blocks' outputs, at most this many
@@ -113,6 +115,7 @@ class Variant:
         )  # fmt: skip
         self.reg_low, self.r_min = cfg.pop("reg_low", 0.0), cfg.pop("r_min", 0.02)
         self.delays, self.delay_init = cfg.pop("delays", 0), cfg.pop("delay_init", 0.0)
+        self.learn_bias = cfg.pop("learn_bias", False)
         self.hidden = []
 
     def build(self, kind, n_inputs, n_classes, settings):
@@ -126,6 +129,8 @@ class Variant:
                 block.synapse.linear.weight.mul_(self.weight_scale)
             if self.weight_norm:
                 torch.nn.utils.parametrizations.weight_norm(block.synapse.linear, dim=0)
+            if self.learn_bias:
+                self._add_bias(block.synapse)
         for block in net.blocks[:-1]:
             if self.delays:
                 n = block.synapse.linear.weight.shape[0]
@@ -159,6 +164,13 @@ class Variant:
             return (1 - f) * take(t[None]) + f * take(t[None] - 1)
 
         return run
+
+    @staticmethod
+    def _add_bias(synapse):
+        """A learnable bias current per neuron, from 0, added to the synapse's output."""
+        synapse.learnt_bias = torch.nn.Parameter(torch.zeros(synapse.linear.weight.shape[0]))
+        forward = synapse.forward
+        synapse.forward = lambda x: forward(x) + synapse.learnt_bias[None, :, None]
 
     def _dropped(self, block):
         forward = block.forward
