@@ -103,8 +103,7 @@ def run(args):
     for backend in ("c", "torch"):
         net = SpikingClassifier(args.inputs, args.classes, HIDDEN, backend=backend,
                                 input_gain=True, input_centre=True)  # fmt: skip
-        net.set_input_gain(torch.ones(args.inputs))
-        net.set_input_centre(x.mean(dim=(0, 2)))
+        net.set_input_centre(x.mean(dim=(0, 2)))  # the gains stay 1: the cost is the same
         candidates["fused" if backend == "c" else "torch"] = (net, net.parameters)
     lava = SpikingClassifier(args.inputs, args.classes, HIDDEN, quantize_weights=True,
                              fixed_point=True, backend="c")  # fmt: skip
