@@ -26,6 +26,10 @@ commit that runs it:
                     this probability;  aug_shift: each sample shifted by up to this many bins
     learn_bias      a learnable bias current per neuron in every block, from 0 (what
                     snnTorch's nn.Linear has by default; lava-dl's Dense has none)
+    hidden_centre   the hidden blocks' synapses read their input spikes minus a running mean
+                    of each (updated from every training batch with this momentum, used in
+                    training and evaluation alike; the sixteenth round's input centring one
+                    block on: mean-only batch normalisation, [weight-norm] in docs/references.md)
     learn_decays    learnable decays per block;  weight_decay: AdamW's;  lava: lava-dl's
                     integer neurons and 8-bit weights (training.networks.LAVA_DL_SETTINGS)
     delays          learnable axonal delays of the hidden blocks' outputs, at most this many
@@ -116,6 +120,7 @@ class Variant:
         self.reg_low, self.r_min = cfg.pop("reg_low", 0.0), cfg.pop("r_min", 0.02)
         self.delays, self.delay_init = cfg.pop("delays", 0), cfg.pop("delay_init", 0.0)
         self.learn_bias = cfg.pop("learn_bias", False)
+        self.hidden_centre = cfg.pop("hidden_centre", 0.0)
         self.hidden = []
 
     def build(self, kind, n_inputs, n_classes, settings):
@@ -131,6 +136,9 @@ class Variant:
                 torch.nn.utils.parametrizations.weight_norm(block.synapse.linear, dim=0)
             if self.learn_bias:
                 self._add_bias(block.synapse)
+        for block in net.blocks[1:]:
+            if self.hidden_centre:
+                self._centre(block.synapse, self.hidden_centre)
         for block in net.blocks[:-1]:
             if self.delays:
                 n = block.synapse.linear.weight.shape[0]
@@ -171,6 +179,23 @@ class Variant:
         synapse.learnt_bias = torch.nn.Parameter(torch.zeros(synapse.linear.weight.shape[0]))
         forward = synapse.forward
         synapse.forward = lambda x: forward(x) + synapse.learnt_bias[None, :, None]
+
+    @staticmethod
+    def _centre(synapse, momentum):
+        """Input spikes minus a running mean per input: z = W (s - mu), mu a buffer."""
+        synapse.register_buffer("running_centre", None)
+        forward = synapse.forward
+
+        def run(x):
+            if synapse.training or synapse.running_centre is None:
+                mean = x.detach().mean(dim=(0, 2))
+                if synapse.running_centre is None:
+                    synapse.running_centre = mean
+                else:
+                    synapse.running_centre.mul_(1 - momentum).add_(mean, alpha=momentum)
+            return forward(x - synapse.running_centre[None, :, None])
+
+        synapse.forward = run
 
     def _dropped(self, block):
         forward = block.forward
