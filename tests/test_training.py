@@ -446,6 +446,23 @@ def test_the_mean_rule_equalises_the_channels_mean_drive():
     assert input_gains(X, "mean")[1] == 64.0
 
 
+def test_weight_scale_scales_every_blocks_initial_weights():
+    """settings weight_scale: the same draw as the default, times the scale, in every block;
+    a model file written before the setting is rebuilt with 1."""
+    built = {}
+    for scale in (1.0, 0.5):
+        torch.manual_seed(3)
+        built[scale] = networks.build(
+            "snn", 5, 3, networks.settings_for("snn", {"weight_scale": scale})
+        )
+    for full, half in zip(built[1.0].blocks, built[0.5].blocks):
+        torch.testing.assert_close(half.synapse.linear.weight, 0.5 * full.synapse.linear.weight)
+    assert networks.settings_for("snn")["weight_scale"] == 1.0
+    assert networks.LEGACY_SETTINGS["snn"]["weight_scale"] == 1.0
+    with pytest.raises(ValueError, match="weight_scale must be > 0"):
+        networks.build("snn", 5, 3, networks.settings_for("snn", {"weight_scale": 0.0}))
+
+
 def test_input_gain_settings_name_their_rule():
     assert networks.input_gain_rule(networks.settings_for("snn")) == "std"
     assert networks.input_gain_rule({"input_gain": True}) == "mean"  # files before the rules
@@ -697,6 +714,10 @@ def test_encode_then_train_from_the_spike_file(grasps, tmp_path, capsys):
     assert main(["train", "--data", str(spikes), "--out", str(model), "--sensor-dropout", "0.3",
                  "--dropout-sources", "palm", "--no-progress"]) == 2  # fmt: skip
     assert "no inputs of source 'palm'" in capsys.readouterr().err
+    scaled = tmp_path / "scaled.pt"
+    assert main(["train", "--data", str(spikes), "--epochs", "1", "--out", str(scaled),
+                 "--weight-scale", "0.5", "--no-progress"]) == 0  # fmt: skip
+    assert modelfile.load(scaled)[0]["settings"]["weight_scale"] == 0.5
     # fine-tuning: a no-skin model from the full one's weights and settings
     tuned = tmp_path / "no-skin.pt"
     assert main(["train", "--data", str(spikes), "--init", str(model), "--sensors", "no-skin",
@@ -735,6 +756,10 @@ def test_encode_then_train_from_the_spike_file(grasps, tmp_path, capsys):
     (["train", "--data", "/nonexistent", "--out", "m.pt", "--model", "lstm",
       "--sensor-dropout", "0.2"], "--sensor-dropout is for the SNN"),
     (["demo", "--sensor-dropout", "-0.1"], "--sensor-dropout must be in [0, 1)"),
+    (["train", "--data", "/nonexistent", "--out", "m.pt", "--weight-scale", "0"],
+     "--weight-scale must be a positive"),
+    (["train", "--data", "/nonexistent", "--out", "m.pt", "--model", "lstm",
+      "--weight-scale", "0.5"], "--weight-scale is for the SNN"),
 ])  # fmt: skip
 def test_user_mistakes_are_one_clear_line(argv, message, capsys):
     assert main(argv) == 2

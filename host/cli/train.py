@@ -64,6 +64,14 @@ def add_training_arguments(p):
         % DEFAULT_SETTINGS["snn"]["early_weight"],
     )
     p.add_argument(
+        "--weight-scale",
+        type=float,
+        metavar="S",
+        help="the SNN's initial weights times S (default %g; 0.5 levelled the iCub "
+        "recordings with the Transformer: docs/evaluation/snn-recipe, eighteenth round)"
+        % DEFAULT_SETTINGS["snn"]["weight_scale"],
+    )
+    p.add_argument(
         "--schedule",
         choices=SCHEDULES,
         default="cosine",
@@ -97,12 +105,15 @@ def snn_settings(args):
     settings = dict(LAVA_DL_SETTINGS) if args.lava_dl else {}
     if args.early_weight is not None:
         settings["early_weight"] = args.early_weight
+    if args.weight_scale is not None:
+        settings["weight_scale"] = args.weight_scale
     if settings and getattr(args, "model", "snn") != "snn":
         given = [
             name
             for name, on in (
                 ("--lava-dl", args.lava_dl),
                 ("--early-weight", args.early_weight is not None),
+                ("--weight-scale", args.weight_scale is not None),
             )
             if on
         ]
@@ -120,8 +131,11 @@ def check_training_arguments(args):
         check_positive("--lr", args.lr)
     if args.early_weight is not None and not args.early_weight >= 0:
         raise CliError("--early-weight must be >= 0")
+    if args.weight_scale is not None:
+        check_positive("--weight-scale", args.weight_scale)
     if args.bin_ms is not None:
         check_bin_ms(args.bin_ms)
+    snn_settings(args)  # the SNN's options given for another model: before any work
 
 
 def open_source(args, progress, bar=None):
@@ -182,9 +196,9 @@ def init_model(args):
         return None
     if args.model != "snn":
         raise CliError("--init fine-tunes an SNN (--model snn)")
-    if args.lava_dl or args.early_weight is not None:
-        raise CliError("--init trains with its model's settings: leave out --lava-dl and "
-                       "--early-weight")  # fmt: skip
+    if args.lava_dl or args.early_weight is not None or args.weight_scale is not None:
+        raise CliError("--init trains with its model's settings and weights: leave out "
+                       "--lava-dl, --early-weight and --weight-scale")  # fmt: skip
     try:
         model, classifier = modelfile.load(args.init)
     except modelfile.ModelFileError as error:

@@ -48,10 +48,16 @@ from .names import MODEL_KINDS  # noqa: F401 - re-exported
 # changes. Proprioception alone went from 0.48 to 0.55 on objects, Table I's validation from
 # 0.967 to 0.979 (object-pose; objects 0.970 to 0.980) and from 0.89 to 0.94 at epoch 5, and
 # the iCub spikes from 0.956 to 0.985 (docs/evaluation/snn-recipe, sixteenth round).
+#
+# The SNN's weight_scale: every block's initial weights (PyTorch's default draw) times this,
+# 1 by default. Halved, they level the iCub spikes with the Transformer on the same spikes
+# (0.985 against 0.976 over three seeds), while the simulated hand, on which the recipe is
+# chosen, is indifferent (docs/evaluation/snn-recipe, eighteenth round): an option for other
+# hands' recordings, not the default.
 DEFAULT_SETTINGS = {
     "snn": {"hidden": [128, 256, 512, 64], "neuron": dataclasses.asdict(CubaParams()),
             "quantize_weights": False, "fixed_point": False, "input_gain": "std",
-            "input_centre": True, "early_weight": 0.0},
+            "input_centre": True, "early_weight": 0.0, "weight_scale": 1.0},
     "lstm": {"hidden": 128, "layers": 2, "downsample": 16},
     "transformer": {"d_model": 64, "heads": 4, "layers": 4, "feedforward": 256,
                     "dropout": 0.0, "downsample": 16},
@@ -66,7 +72,7 @@ def check_kind(kind):
 
 # What a setting meant before it existed: a model file written without it is rebuilt so.
 LEGACY_SETTINGS = {"snn": {"input_gain": False, "fixed_point": False, "early_weight": 0.0,
-                           "input_centre": False},
+                           "input_centre": False, "weight_scale": 1.0},
                    "lstm": {},
                    "transformer": {}}  # fmt: skip
 # lava-dl's Dense block bit for bit: its integer neurons and its 8-bit weights (snn/fixed.py),
@@ -102,11 +108,19 @@ def build(kind, n_inputs, n_classes, settings):
     """A fresh network of `kind` with the given full settings."""
     s = settings
     if check_kind(kind) == "snn":
-        return SpikingClassifier(
+        net = SpikingClassifier(
             n_inputs, n_classes, hidden=tuple(s["hidden"]), params=CubaParams(**s["neuron"]),
             quantize_weights=s["quantize_weights"], fixed_point=s["fixed_point"],
             input_gain=input_gain_rule(s) is not None, input_centre=bool(s["input_centre"]),
         )  # fmt: skip
+        scale = float(s["weight_scale"])
+        if not scale > 0:
+            raise ValueError("weight_scale must be > 0, got %r" % s["weight_scale"])
+        if scale != 1.0:
+            with torch.no_grad():
+                for block in net.blocks:
+                    block.synapse.linear.weight.mul_(scale)
+        return net
     if kind == "lstm":
         return LSTMClassifier(n_inputs, n_classes, hidden=s["hidden"], layers=s["layers"],
                               downsample=s["downsample"])  # fmt: skip

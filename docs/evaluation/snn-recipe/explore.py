@@ -10,13 +10,18 @@ that validation accuracy. The package's defaults are the recipe (input gains, ba
 schedule); the keys below change one thing each, on top of whatever the defaults are at the
 commit that runs it:
 
-    task, sensors, bin_ms, epochs, learning_rate, batch_size     as the estimator's
+    task, sensors, bin_ms, epochs, learning_rate, batch_size, seed     as the estimator's
+                    (seed 0 unless given)
     input           "mean" | "clip1" | "log" | "std" | "adapt": a transform of the inputs
                     before fit ("adapt": minus a running mean, adapted() below)
                     ("mean": each channel divided by its mean count; the package's input
                     gains do this inside the network now)
     input_gain      the first block's input gain rule (snn.input_gains): "std" (the
                     default since the fourth round), "mean" (the rule before it), or false
+    gain_ref        the input gains times gain_ref / (the mean over inputs of each input's
+                    count standard deviation on the training part): every input's gain
+                    c / s_i with the same c on every dataset, in place of the rule's
+                    mean_k s_k / s_i, whose overall scale follows the data
     weight_scale    initial weights times this;  weight_norm: torch weight_norm per neuron
     true_rate, false_rate   the SpikeRate targets;  early_weight: its weighting of early
                     spikes (the package's default);  loss: "rate" | "ce" (cross-entropy on
@@ -336,7 +341,7 @@ def main(cfg):
             X[:, rows, :bins] = np.maximum(binned.transpose(0, 2, 1), 0.0)
             X[:, rows, bins:] = 0.0
     torch.set_num_threads(cfg.pop("threads", 1))
-    options = {"epochs": cfg.pop("epochs", 12), "patience": 100, "seed": 0}
+    options = {"epochs": cfg.pop("epochs", 12), "patience": 100, "seed": cfg.pop("seed", 0)}
     for key in ("learning_rate", "batch_size"):
         if key in cfg:
             options[key] = cfg.pop(key)
@@ -350,6 +355,15 @@ def main(cfg):
     if weight_decay:
         adamw = torch.optim.AdamW
         estimator.torch.optim.Adam = lambda p, lr: adamw(p, lr=lr, weight_decay=weight_decay)
+    gain_ref = cfg.pop("gain_ref", None)
+    if gain_ref is not None:
+        rule_gains = estimator.input_gains
+
+        def referenced(counts, rule):
+            s = np.asarray(counts, dtype=np.float64).std(axis=(0, 2)).mean()
+            return rule_gains(counts, rule) * float(gain_ref / s)
+
+        estimator.input_gains = referenced
     ema = cfg.pop("ema", 0.0)
     if ema:
         use_weight_average(ema)
