@@ -92,6 +92,22 @@ def test_spike_tensor_round_trip_and_bad_files(tensor, tmp_path):
         load_spikes(tmp_path / "damaged.npz")
 
 
+def test_evaluate_takes_the_tasks_the_data_has_labels_for(tensor, tmp_path, capsys):
+    """Another hand's recording may name objects only: without --tasks, evaluate runs the
+    tasks its labels allow."""
+    objects = SpikeTensor(tensor.spikes, tensor.lengths, 20.0, tensor.channels, tensor.groups,
+                          {"object": tensor.label_sets["object"]},
+                          {"object": tensor.labels["object"]})  # fmt: skip
+    path = tmp_path / "objects.npz"
+    save_spikes(path, objects)
+    assert main(["evaluate", "--data", str(path), "--models", "snn", "--repeats", "1",
+                 "--epochs", "1", "--json", "-", "--no-progress"]) == 0  # fmt: skip
+    assert list(json.loads(capsys.readouterr().out)["table1"]["snn"]) == ["object"]
+    assert main(["evaluate", "--data", str(path), "--tasks", "object-pose", "--repeats", "1",
+                 "--no-progress"]) == 2  # fmt: skip
+    assert "no 'object_pose' labels (this data has object)" in capsys.readouterr().err
+
+
 def test_rebinning_a_spike_file_keeps_every_spike(tensor, tmp_path):
     path = tmp_path / "s.npz"
     save_spikes(path, tensor)

@@ -56,8 +56,9 @@ def register(subparsers):
     p.add_argument(
         "--tasks",
         type=_list(tuple(TASKS)),
-        default=list(TASKS),
-        help="comma-separated: object,object-pose (both)",
+        default=None,
+        help="comma-separated: object,object-pose (default: both, or the one the data has "
+        "labels for)",
     )
     p.add_argument("--ablation", action="store_true", help="also Table II")
     p.add_argument("--repeats", type=int, default=5)
@@ -117,6 +118,20 @@ def _store(args, options):
         raise CliError(str(error)) from None
 
 
+def _labelled_tasks(source, path):
+    """The paper's tasks that the data has labels for (a recording may name objects only)."""
+    tasks = []
+    for task in TASKS:
+        try:
+            source.labels(task)
+        except DatasetError:
+            continue
+        tasks.append(task)
+    if not tasks:
+        raise CliError("%s has no labels of any task (%s)" % (path, ", ".join(TASKS)))
+    return tasks
+
+
 def run(args):
     check_training_arguments(args)
     if args.repeats < 1 or not 0 < args.split < 1:
@@ -153,8 +168,9 @@ def run(args):
             result["accuracy"], result["epochs_run"], result["seconds"]),
             file=sys.stderr)  # fmt: skip
 
+    tasks = args.tasks if args.tasks is not None else _labelled_tasks(source, args.data)
     try:
-        results = evaluate(source, args.models, args.tasks, args.ablation, args.repeats,
+        results = evaluate(source, args.models, tasks, args.ablation, args.repeats,
                            args.split, args.seed, options, engine, store, on_run,
                            on_start)  # fmt: skip
     except (DatasetError, ValueError, engines.RunError, StoreError) as error:
