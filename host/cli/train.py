@@ -67,8 +67,8 @@ def add_training_arguments(p):
         "--weight-scale",
         type=float,
         metavar="S",
-        help="the SNN's initial weights times S (default %g; 0.5 levelled the iCub "
-        "recordings with the Transformer: docs/evaluation/snn-recipe, eighteenth round)"
+        help="the SNN's initial weights times S (default %g; 0.5 gained the iCub "
+        "recordings half a point: docs/evaluation/snn-recipe, eighteenth round)"
         % DEFAULT_SETTINGS["snn"]["weight_scale"],
     )
     p.add_argument(

@@ -50,10 +50,10 @@ from .names import MODEL_KINDS  # noqa: F401 - re-exported
 # the iCub spikes from 0.956 to 0.985 (docs/evaluation/snn-recipe, sixteenth round).
 #
 # The SNN's weight_scale: every block's initial weights (PyTorch's default draw) times this,
-# 1 by default. Halved, they level the iCub spikes with the Transformer on the same spikes
-# (0.985 against 0.976 over three seeds), while the simulated hand, on which the recipe is
-# chosen, is indifferent (docs/evaluation/snn-recipe, eighteenth round): an option for other
-# hands' recordings, not the default.
+# 1 by default. Halved, they gained the iCub spikes about half a point (97.70 against 97.30 %
+# over twenty splits; the Transformer 98.52 %), while the simulated hand, on which the recipe
+# is chosen, is indifferent (docs/evaluation/snn-recipe, eighteenth round): an option for
+# other hands' recordings, not the default.
 DEFAULT_SETTINGS = {
     "snn": {"hidden": [128, 256, 512, 64], "neuron": dataclasses.asdict(CubaParams()),
             "quantize_weights": False, "fixed_point": False, "input_gain": "std",
