@@ -22,7 +22,8 @@ commit that runs it:
                     count standard deviation on the training part): every input's gain
                     c / s_i with the same c on every dataset, in place of the rule's
                     mean_k s_k / s_i, whose overall scale follows the data
-    weight_scale    initial weights times this;  weight_norm: torch weight_norm per neuron
+    weight_scale    initial weights times this (the package's settings.weight_scale)
+    weight_norm     torch weight_norm per neuron
     true_rate, false_rate   the SpikeRate targets;  early_weight: its weighting of early
                     spikes (the package's default);  loss: "rate" | "ce" (cross-entropy on
                     the output spike counts)
@@ -111,7 +112,6 @@ class Variant:
     """The changes a configuration asks for, applied to the estimator's network and loss."""
 
     def __init__(self, cfg):
-        self.weight_scale = cfg.pop("weight_scale", 1.0)
         self.weight_norm = cfg.pop("weight_norm", False)
         self.learn_decays = cfg.pop("learn_decays", False)
         self.dropout = cfg.pop("dropout", 0.0)
@@ -135,8 +135,6 @@ class Variant:
                 n = block.neuron
                 n.alpha_u = torch.nn.Parameter(n.alpha_u.clone())
                 n.alpha_v = torch.nn.Parameter(n.alpha_v.clone())
-            with torch.no_grad():
-                block.synapse.linear.weight.mul_(self.weight_scale)
             if self.weight_norm:
                 torch.nn.utils.parametrizations.weight_norm(block.synapse.linear, dim=0)
             if self.learn_bias:
@@ -351,6 +349,8 @@ def main(cfg):
         options.setdefault("settings", {})["input_gain"] = cfg.pop("input_gain")
     if analog:
         options["settings"] = {"input_gain": False}
+    if "weight_scale" in cfg:  # the package's setting (training.networks)
+        options.setdefault("settings", {})["weight_scale"] = cfg.pop("weight_scale")
     weight_decay = cfg.pop("weight_decay", 0.0)
     if weight_decay:
         adamw = torch.optim.AdamW

@@ -42,7 +42,7 @@ import explore  # noqa: E402
 
 from neurohand.snn import PAPER, input_gains  # noqa: E402
 from neurohand.snn.cuba import CubaNeuron  # noqa: E402
-from neurohand.training import estimator, networks  # noqa: E402
+from neurohand.training import estimator  # noqa: E402
 from neurohand.training.data import Source  # noqa: E402
 from neurohand.training.evaluate import split  # noqa: E402
 
@@ -164,23 +164,13 @@ def groups(data, repeats, names):
 
 def subsets(data, task, scale, subset_seed):
     torch.set_num_threads(1)
-    build = networks.build
-
-    def scaled(kind, *args, **kwargs):
-        net = build(kind, *args, **kwargs)
-        with torch.no_grad():
-            for block in net.blocks:
-                block.synapse.linear.weight.mul_(scale)
-        return net
-
-    networks.build = scaled
     inputs = Source(data).spikes(task, "all", None)
     index, _ = train_test_split(np.arange(len(inputs.y)), train_size=202,
                                 random_state=subset_seed, stratify=inputs.y)  # fmt: skip
     X, y = inputs.X[index], inputs.y[index]
     for r in range(5):
         train, test = split(y, 0.7, r)
-        c = estimator.Classifier("snn", seed=r).fit(
+        c = estimator.Classifier("snn", seed=r, settings={"weight_scale": scale}).fit(
             X[train], y[train], n_classes=len(inputs.classes)
         )
         best_val = max(h["val_accuracy"] for h in c.history_)
